@@ -1,0 +1,51 @@
+cmake_minimum_required(VERSION 3.18...3.30)
+project(mitsuba_bbh LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+
+option(BBH_CUDA "Compile the CUDA translation unit when nvcc is found" ON)
+option(BBH_SANITIZE "Build with AddressSanitizer and UBSan (for test runs)" OFF)
+
+find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
+find_package(nanobind CONFIG REQUIRED)
+
+nanobind_add_module(_core NB_STATIC
+  cuda_core/src/bindings.cpp
+  cuda_core/src/builder.cpp
+  cuda_core/src/cpu_batch.cpp)
+target_include_directories(_core PRIVATE cuda_core/include cuda_core/src)
+target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra>)
+if(BBH_SANITIZE)
+  target_compile_options(_core PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  target_link_options(_core PRIVATE -fsanitize=address,undefined)
+endif()
+find_package(Threads REQUIRED)
+target_link_libraries(_core PRIVATE Threads::Threads)
+
+# CUDA: the device translation unit instantiates every traversal for sm_80 and sm_90 (+PTX).
+if(BBH_CUDA)
+  include(CheckLanguage)
+  check_language(CUDA)
+  if(CMAKE_CUDA_COMPILER)
+    enable_language(CUDA)
+    set(CMAKE_CUDA_STANDARD 17)
+    set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+    add_library(bbh_cuda OBJECT cuda_core/src/device_kernels.cu)
+    set_target_properties(bbh_cuda PROPERTIES CUDA_ARCHITECTURES "80-real;90-real;90-virtual")
+    target_include_directories(bbh_cuda PRIVATE cuda_core/include)
+    target_compile_options(bbh_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr>)
+    add_dependencies(_core bbh_cuda)
+    message(STATUS "mitsuba-bbh: CUDA translation unit compiled with ${CMAKE_CUDA_COMPILER}")
+  else()
+    message(STATUS "mitsuba-bbh: nvcc not found, CPU only")
+  endif()
+endif()
+
+install(TARGETS _core LIBRARY DESTINATION bbh)

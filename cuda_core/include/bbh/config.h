@@ -1,0 +1,26 @@
+// Compile-target glue: the same headers build for the CPU and, under nvcc, for the device.
+#pragma once
+#include <cstdint>
+
+#if defined(__CUDACC__)
+#define BBH_HD __host__ __device__ __forceinline__
+#else
+#define BBH_HD inline
+#endif
+
+namespace bbh {
+
+// Deepest leaf the builders create. The ray-direction traversal keeps one trail bit per
+// level in a uint64_t, and the ordered traversal a stack of this many entries, so the
+// builders never go deeper (a leaf is forced at this depth instead).
+constexpr uint32_t kMaxDepth = 64;
+
+constexpr float kInf = __builtin_huge_valf();
+
+BBH_HD float min_f(float a, float b) { return a < b ? a : b; }
+BBH_HD float max_f(float a, float b) { return a > b ? a : b; }
+
+// True for finite floats only (false for NaN and +-inf); no <cmath> needed on the device.
+BBH_HD bool is_finite(float x) { return x - x == 0.0f; }
+
+}  // namespace bbh

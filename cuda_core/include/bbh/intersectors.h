@@ -1,0 +1,28 @@
+// Intersection policies: which triangle test and which box test a traversal uses.
+#pragma once
+#include "box.h"
+#include "triangle.h"
+
+namespace bbh {
+
+// Fast mode: Moller-Trumbore and the plain slab test.
+struct FastIntersector {
+    static constexpr bool conservative_boxes = false;
+    struct RayData {};
+    BBH_HD static RayData prepare(const Ray&) { return {}; }
+    BBH_HD static bool intersect(const RayData&, const Ray& r, const Vec3* tri, float tmax, Hit& h) {
+        return intersect_moller_trumbore(r, tri[0], tri[1], tri[2], tmax, h.t, h.u, h.v);
+    }
+};
+
+// Robust mode: watertight triangle test and conservative boxes; no leak through shared edges.
+struct RobustIntersector {
+    static constexpr bool conservative_boxes = true;
+    using RayData = WatertightRay<float>;
+    BBH_HD static RayData prepare(const Ray& r) { return make_watertight_ray<float>(r.o, r.d, r.tmin); }
+    BBH_HD static bool intersect(const RayData& w, const Ray&, const Vec3* tri, float tmax, Hit& h) {
+        return intersect_watertight<float>(w, tri[0], tri[1], tri[2], tmax, h.t, h.u, h.v);
+    }
+};
+
+}  // namespace bbh

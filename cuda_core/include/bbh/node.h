@@ -1,0 +1,29 @@
+// The BBH as the traversals see it: a depth-first (pre-order) node array and the triangles
+// reordered so that every leaf owns a contiguous range.
+#pragma once
+#include "box.h"
+
+namespace bbh {
+
+struct Node {
+    Box box;          // 24 bytes
+    int32_t right;    // inner node: right child (the left child is always this + 1); leaf: -1
+    int32_t parent;   // -1 for the root
+    int32_t skip;     // next node in pre-order after this subtree; node_count past the end
+    uint32_t first;   // leaf: first triangle of its range
+    uint32_t count;   // leaf: number of triangles; 0 for an inner node
+    uint32_t axis;    // inner node: split axis (the median builder uses depth % 3)
+    BBH_HD bool is_leaf() const { return count != 0; }
+};
+static_assert(sizeof(Node) == 48, "node layout changed");
+
+// Non-owning view handed to traversals; valid on the host or the device.
+struct BBHView {
+    const Node* nodes = nullptr;
+    uint32_t node_count = 0;
+    const Vec3* verts = nullptr;     // 3 vertices per triangle, in leaf order
+    const int32_t* prim_ids = nullptr;  // leaf order -> caller's triangle index
+    uint32_t tri_count = 0;
+};
+
+}  // namespace bbh

@@ -1,0 +1,42 @@
+// Ray with its precomputed safe inverse direction, and the hit record traversals return.
+#pragma once
+#include "vec3.h"
+
+namespace bbh {
+
+struct Ray {
+    Vec3 o, d;
+    Vec3 inv;     // 1/d with zero components replaced by a signed tiny value (see safe_inverse)
+    float tmin, tmax;
+};
+
+struct Hit {
+    float t = kInf;   // kInf on a miss
+    float u = 0.0f;   // barycentrics as Embree and Mitsuba use them: p = (1-u-v) p0 + u p1 + v p2
+    float v = 0.0f;
+    int32_t prim = -1;
+    BBH_HD bool found() const { return prim >= 0; }
+};
+
+// 1/x, but a zero (or -0) component becomes +-1/FLT_MIN-ish: finite, so a slab test never
+// evaluates 0 * inf = NaN when the origin lies on a slab plane; the sign of -0 is kept.
+BBH_HD float safe_inverse(float x) {
+    const float tiny = 1e-35f;
+    if (x > -tiny && x < tiny) x = (x < 0.0f || (x == 0.0f && 1.0f / x < 0.0f)) ? -tiny : tiny;
+    return 1.0f / x;
+}
+
+// A ray is traced only when every component is finite, the direction is not zero and
+// tmin <= tmax (tmax may be +inf). Anything else misses by definition.
+BBH_HD bool ray_is_valid(Vec3 o, Vec3 d, float tmin, float tmax) {
+    bool finite = is_finite(o.x) && is_finite(o.y) && is_finite(o.z) && is_finite(d.x) &&
+                  is_finite(d.y) && is_finite(d.z) && is_finite(tmin);
+    bool nonzero = d.x != 0.0f || d.y != 0.0f || d.z != 0.0f;
+    return finite && nonzero && tmin <= tmax;  // NaN tmax fails the comparison
+}
+
+BBH_HD Ray make_ray(Vec3 o, Vec3 d, float tmin, float tmax) {
+    return Ray{o, d, {safe_inverse(d.x), safe_inverse(d.y), safe_inverse(d.z)}, tmin, tmax};
+}
+
+}  // namespace bbh

@@ -1,0 +1,235 @@
+// nanobind module bbh._core: thin glue between Python arrays and the C++ core. Argument
+// checking that needs NumPy lives in the Python package; here only layouts and dtypes.
+#include <nanobind/nanobind.h>
+#include <nanobind/ndarray.h>
+#include <nanobind/stl/optional.h>
+#include <nanobind/stl/string.h>
+
+#include <chrono>
+#include <optional>
+
+#include "builder.h"
+#include "cpu_batch.h"
+
+namespace nb = nanobind;
+using namespace nb::literals;
+
+namespace {
+
+using FloatIn = nb::ndarray<const float, nb::ndim<1>, nb::device::cpu>;
+template <class T> using Out1 = nb::ndarray<T, nb::ndim<1>, nb::c_contig, nb::device::cpu>;
+using Mat3f = nb::ndarray<const float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+using Mat3i = nb::ndarray<const int32_t, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu>;
+
+bbh::StridedFloat strided(const FloatIn& a) { return {a.data(), int64_t(a.stride(0))}; }
+
+// A built tree owning its arrays; exposed to Python as _core.Tree.
+struct Tree {
+    bbh::BuiltTree tree;
+    double build_seconds = 0.0;
+    std::string builder;
+
+    Tree(Mat3f vertices, Mat3i faces, const bbh::BuildParams& p) : builder(p.builder) {
+        const auto start = std::chrono::steady_clock::now();
+        {
+            nb::gil_scoped_release release;
+            tree = bbh::build_tree(vertices.data(), vertices.shape(0), faces.data(), faces.shape(0), p);
+        }
+        build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    }
+    size_t memory_bytes() const {
+        return tree.nodes.size() * sizeof(bbh::Node) + tree.verts.size() * sizeof(bbh::Vec3) +
+               tree.prim_ids.size() * sizeof(int32_t);
+    }
+};
+
+bbh::RayBatch make_batch(FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
+                         std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default,
+                         float tmax_default) {
+    bbh::RayBatch b;
+    b.count = int64_t(ox.shape(0));
+    for (const FloatIn* a : {&oy, &oz, &dx, &dy, &dz})
+        if (int64_t(a->shape(0)) != b.count) throw nb::value_error("ray component arrays differ in length");
+    b.ox = strided(ox); b.oy = strided(oy); b.oz = strided(oz);
+    b.dx = strided(dx); b.dy = strided(dy); b.dz = strided(dz);
+    if (tmin) {
+        if (int64_t(tmin->shape(0)) != b.count) throw nb::value_error("tmin length differs from the ray count");
+        b.tmin = strided(*tmin);
+    }
+    if (tmax) {
+        if (int64_t(tmax->shape(0)) != b.count) throw nb::value_error("tmax length differs from the ray count");
+        b.tmax = strided(*tmax);
+    }
+    b.tmin_default = tmin_default;
+    b.tmax_default = tmax_default;
+    return b;
+}
+
+template <class T>
+T* checked_out(Out1<T>& a, int64_t n, const char* name) {
+    if (int64_t(a.shape(0)) != n) throw nb::value_error((std::string(name) + " has the wrong length").c_str());
+    return a.data();
+}
+
+nb::dict totals_dict(const bbh::CounterTotals& t) {
+    nb::dict d;
+    d["rays"] = t.rays; d["hits"] = t.hits; d["box_tests"] = t.box_tests; d["tri_tests"] = t.tri_tests;
+    return d;
+}
+
+bbh::TraceOptions make_options(int traversal, bool any_hit, bool robust, bool counters) {
+    if (traversal < 0 || traversal >= bbh::kTraversalCount) throw nb::value_error("unknown traversal id");
+    return bbh::TraceOptions{bbh::Traversal(traversal), any_hit, robust, counters};
+}
+
+std::vector<bbh::Vec3> triangle_soup(const Mat3f& vertices, const Mat3i& faces) {
+    std::vector<bbh::Vec3> soup(3 * faces.shape(0));
+    const float* v = vertices.data();
+    const int32_t* f = faces.data();
+    for (size_t k = 0; k < soup.size(); ++k) {
+        const float* p = v + 3 * size_t(f[k]);
+        soup[k] = bbh::Vec3{p[0], p[1], p[2]};
+    }
+    return soup;
+}
+
+}  // namespace
+
+NB_MODULE(_core, m) {
+    m.doc() = "mitsuba-bbh C++ core: BBH builders, traversals, counters and references";
+    m.attr("max_depth") = bbh::kMaxDepth;
+    m.attr("cuda_compiled") =
+#ifdef BBH_WITH_CUDA
+        true;
+#else
+        false;
+#endif
+
+    nb::class_<Tree>(m, "Tree")
+        .def("__init__",
+             [](Tree* self, Mat3f vertices, Mat3i faces, std::string builder, uint32_t leaf_size, uint32_t max_depth,
+                uint32_t sah_bins, float sah_traversal_cost) {
+                 bbh::BuildParams p;
+                 p.builder = builder; p.leaf_size = leaf_size; p.max_depth = max_depth;
+                 p.sah_bins = sah_bins; p.sah_traversal_cost = sah_traversal_cost;
+                 try {
+                     new (self) Tree(vertices, faces, p);
+                 } catch (const std::invalid_argument& e) {
+                     throw nb::value_error(e.what());
+                 }
+             },
+             "vertices"_a, "faces"_a, "builder"_a, "leaf_size"_a, "max_depth"_a, "sah_bins"_a,
+             "sah_traversal_cost"_a)
+        .def_prop_ro("node_count", [](const Tree& t) { return t.tree.nodes.size(); })
+        .def_prop_ro("leaf_count", [](const Tree& t) { return t.tree.leaf_count; })
+        .def_prop_ro("depth", [](const Tree& t) { return t.tree.depth; })
+        .def_prop_ro("tri_count", [](const Tree& t) { return t.tree.prim_ids.size(); })
+        .def_prop_ro("memory_bytes", &Tree::memory_bytes)
+        .def_prop_ro("build_seconds", [](const Tree& t) { return t.build_seconds; })
+        .def_prop_ro("builder", [](const Tree& t) { return t.builder; })
+        .def("node_table",
+             [](const Tree& t) {
+                 // A copy of the node array as a dict of NumPy-ready lists, for tests and tools.
+                 nb::dict d;
+                 nb::list lo, hi, right, parent, skip, first, count, axis;
+                 for (const auto& n : t.tree.nodes) {
+                     lo.append(nb::make_tuple(n.box.lo.x, n.box.lo.y, n.box.lo.z));
+                     hi.append(nb::make_tuple(n.box.hi.x, n.box.hi.y, n.box.hi.z));
+                     right.append(n.right); parent.append(n.parent); skip.append(n.skip);
+                     first.append(n.first); count.append(n.count); axis.append(n.axis);
+                 }
+                 d["lo"] = lo; d["hi"] = hi; d["right"] = right; d["parent"] = parent; d["skip"] = skip;
+                 d["first"] = first; d["count"] = count; d["axis"] = axis;
+                 nb::list ids;
+                 for (int32_t p : t.tree.prim_ids) ids.append(p);
+                 d["prim_ids"] = ids;
+                 return d;
+             });
+
+    m.def("trace",
+          [](const Tree& tree, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
+             std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
+             Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, std::optional<Out1<uint32_t>> box_tests,
+             std::optional<Out1<uint32_t>> tri_tests, int traversal, bool any_hit, bool robust, bool counters,
+             int threads) {
+              bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
+              bbh::HitBatch out;
+              out.t = checked_out(t, rays.count, "t");
+              out.u = checked_out(u, rays.count, "u");
+              out.v = checked_out(v, rays.count, "v");
+              out.prim = checked_out(prim, rays.count, "prim");
+              if (box_tests) out.box_tests = checked_out(*box_tests, rays.count, "box_tests");
+              if (tri_tests) out.tri_tests = checked_out(*tri_tests, rays.count, "tri_tests");
+              const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
+              bbh::CounterTotals totals;
+              {
+                  nb::gil_scoped_release release;
+                  totals = bbh::trace_cpu(tree.tree.view(), rays, out, opt, threads);
+              }
+              return totals_dict(totals);
+          },
+          "tree"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
+          "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "box_tests"_a.none(),
+          "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a, "threads"_a);
+
+    m.def("bench_article",
+          [](const Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,
+             bool any_hit, bool robust, bool counters, int threads) {
+              if (n < 0) throw nb::value_error("ray count must not be negative");
+              const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
+              bbh::ArticleBench r;
+              {
+                  nb::gil_scoped_release release;
+                  r = bbh::bench_article_cpu(tree.tree.view(), n, seed, bbh::Vec3{cx, cy, cz}, radius, opt, threads);
+              }
+              nb::dict d = totals_dict(r.totals);
+              d["seconds"] = r.seconds;
+              return d;
+          },
+          "tree"_a, "n"_a, "seed"_a, "cx"_a, "cy"_a, "cz"_a, "radius"_a, "traversal"_a, "any_hit"_a, "robust"_a,
+          "counters"_a, "threads"_a);
+
+    m.def("article_rays",
+          [](int64_t n, uint64_t seed, float cx, float cy, float cz, float radius,
+             nb::ndarray<float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu> origins,
+             nb::ndarray<float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu> directions, int threads) {
+              if (int64_t(origins.shape(0)) != n || int64_t(directions.shape(0)) != n)
+                  throw nb::value_error("output arrays must have n rows");
+              nb::gil_scoped_release release;
+              bbh::article_rays_cpu(n, seed, bbh::Vec3{cx, cy, cz}, radius, origins.data(), directions.data(), threads);
+          },
+          "n"_a, "seed"_a, "cx"_a, "cy"_a, "cz"_a, "radius"_a, "origins"_a, "directions"_a, "threads"_a);
+
+    m.def("brute_force",
+          [](Mat3f vertices, Mat3i faces, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
+             std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
+             Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, bool robust, bool any_hit, int threads) {
+              bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
+              bbh::HitBatch out;
+              out.t = checked_out(t, rays.count, "t");
+              out.u = checked_out(u, rays.count, "u");
+              out.v = checked_out(v, rays.count, "v");
+              out.prim = checked_out(prim, rays.count, "prim");
+              const auto soup = triangle_soup(vertices, faces);
+              nb::gil_scoped_release release;
+              bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), rays, out, robust, any_hit, threads);
+          },
+          "vertices"_a, "faces"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
+          "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "robust"_a, "any_hit"_a, "threads"_a);
+
+    m.def("brute_force_f64",
+          [](Mat3f vertices, Mat3i faces, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
+             std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
+             Out1<double> t, Out1<double> u, Out1<double> v, Out1<int32_t> prim, int threads) {
+              bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
+              double* pt = checked_out(t, rays.count, "t");
+              double* pu = checked_out(u, rays.count, "u");
+              double* pv = checked_out(v, rays.count, "v");
+              int32_t* pp = checked_out(prim, rays.count, "prim");
+              const auto soup = triangle_soup(vertices, faces);
+              nb::gil_scoped_release release;
+              bbh::brute_force_f64_cpu(soup.data(), uint32_t(faces.shape(0)), rays, pt, pu, pv, pp, threads);
+          },
+          "vertices"_a, "faces"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
+          "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "threads"_a);
+}

@@ -1,0 +1,34 @@
+// CPU batch driver: spreads rays over threads in small blocks taken from a shared counter
+// (dynamic scheduling balances the cost of rays that miss against rays that hit).
+#pragma once
+#include "bbh/article_rays.h"
+#include "bbh/brute_force.h"
+#include "bbh/dispatch.h"
+#include "bbh/ray_batch.h"
+
+namespace bbh {
+
+int resolve_threads(int requested);
+
+CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
+                        int threads);
+
+struct ArticleBench {
+    CounterTotals totals;
+    double seconds = 0.0;
+};
+
+// The article's benchmark: n rays generated on the fly from seed, traced, totals only.
+ArticleBench bench_article_cpu(const BBHView& bvh, int64_t n, uint64_t seed, Vec3 center, float radius,
+                               const TraceOptions& opt, int threads);
+
+void article_rays_cpu(int64_t n, uint64_t seed, Vec3 center, float radius, float* origins, float* directions,
+                      int threads);
+
+// Brute-force references over a triangle soup (3 vertices per triangle, input order).
+void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays, const HitBatch& out,
+                     bool robust, bool any_hit, int threads);
+void brute_force_f64_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays, double* t, double* u,
+                         double* v, int32_t* prim, int threads);
+
+}  // namespace bbh

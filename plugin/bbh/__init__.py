@@ -1,0 +1,12 @@
+"""mitsuba-bbh: a bounding-box-hierarchy ray tracer for Mitsuba 3 (C++ core, CPU and CUDA)."""
+from ._llvm import configure_llvm
+
+configure_llvm()  # before anything imports drjit
+
+from .core import BBH, Hits, TRAVERSALS, BUILDERS, brute_force  # noqa: E402
+from .meshes import load_mesh, icosahedron, named_mesh  # noqa: E402
+from .rays import article_rays  # noqa: E402
+
+__all__ = ["BBH", "Hits", "TRAVERSALS", "BUILDERS", "brute_force", "load_mesh", "icosahedron",
+           "named_mesh", "article_rays"]
+__version__ = "0.1.0"

@@ -1,0 +1,148 @@
+"""`bbh bench`: the reference article's benchmark, its tables, and throughput against peers."""
+from __future__ import annotations
+
+import argparse
+
+from ..bench import (ARTICLE_BOX_TESTS, ARTICLE_TRAVERSALS, ARTICLE_TRIANGLE_TESTS, TRAVERSAL_LABELS,
+                     article_table, run_article_bench)
+from ..core import BUILDERS, TRAVERSALS, BBH
+from ..meshes import ARTICLE_MESHES, named_mesh
+from ..rays import DEFAULT_SEED
+from .output import emit_json, format_table
+
+DEFAULT_RAYS = 10_000_000
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "bench", help="the article's benchmark (rays from a sphere around the mesh)",
+        description="Traces the reference article's benchmark rays (two uniform sphere samples per ray, "
+                    "radius 1.1 x the bounding sphere about the bounding-box centre) and reports box and "
+                    "triangle tests per ray, hits, and production-mode throughput. --table prints the "
+                    "article's two tables with its figures beside ours; --throughput times every "
+                    "configuration against Mitsuba (llvm, Embree) and embreex on the same rays.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--mesh", default="bunny", choices=list(ARTICLE_MESHES), help="mesh of a single run")
+    p.add_argument("--traversal", default="dirheur", choices=list(TRAVERSALS), help="traversal of a single run")
+    p.add_argument("--builder", default="median", choices=list(BUILDERS), help="BBH builder")
+    p.add_argument("--builders", default=None,
+                   help="comma-separated builders for --table/--throughput (default: --builder)")
+    p.add_argument("--leaf-size", type=int, default=None, help="leaf size (default: the builder's)")
+    p.add_argument("--rays", type=int, default=DEFAULT_RAYS, help="rays per cell")
+    p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="ray generator seed")
+    p.add_argument("--threads", type=int, default=0, help="CPU threads (0: all)")
+    p.add_argument("--robust", action="store_true", help="watertight triangle test, conservative boxes")
+    p.add_argument("--table", action="store_true", help="print the article's two tables (all meshes)")
+    p.add_argument("--throughput", action="store_true", help="Mrays/s against Mitsuba llvm and embreex")
+    p.add_argument("--repeats", type=int, default=3, help="timing repeats for --throughput (median)")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+    p.set_defaults(func=run)
+
+
+def _builders(args) -> list[str]:
+    names = args.builders.split(",") if args.builders else [args.builder]
+    for b in names:
+        if b not in BUILDERS:
+            raise ValueError(f"unknown builder '{b}' (expected one of {', '.join(BUILDERS)})")
+    return names
+
+
+def run(args) -> int:
+    if args.rays < 1:
+        raise ValueError("--rays must be at least 1")
+    if args.table:
+        return run_table(args)
+    if args.throughput:
+        return run_throughput(args)
+    v, f = named_mesh(args.mesh)
+    bvh = BBH(v, f, builder=args.builder, leaf_size=args.leaf_size)
+    r = run_article_bench(bvh, args.mesh, args.traversal, args.rays, args.seed, threads=args.threads,
+                          robust=args.robust)
+    if args.json:
+        emit_json(r.to_dict())
+        return 0
+    print(f"mesh {args.mesh} ({bvh.tri_count} triangles), builder {bvh.builder}, leaf size {bvh.leaf_size}, "
+          f"{bvh.node_count} nodes, depth {bvh.depth}, traversal {args.traversal}")
+    print("== Benchmark Finished ==")
+    print(f"Number of rays: {r.rays:,}".replace(",", "'"))
+    print(f"Triangle hits: {r.hits} ({100 * r.hit_rate:.4f}%)")
+    print(f"Triangle tests: {r.triangle_tests} ({r.tri_per_ray:.5f}/ray)")
+    print(f"BBox tests: {r.box_tests} ({r.box_per_ray:.3f}/ray)")
+    print("== Benchmark Reported ==")
+    print(f"Production mode: {r.mrays_per_s:.2f} Mrays/s on {r.threads} threads; "
+          f"counting/production time ratio {r.counting_seconds / r.production_seconds:.3f}")
+    return 0
+
+
+def run_table(args) -> int:
+    from tqdm import tqdm
+
+    builders = _builders(args)
+    traversals = list(ARTICLE_TRAVERSALS) + [t for t in TRAVERSALS if t not in ARTICLE_TRAVERSALS]
+    total = len(ARTICLE_MESHES) * len(builders) * len(traversals)
+    with tqdm(total=total, desc="article table", unit="cell", disable=args.json) as bar:
+        results = article_table(args.rays, builders, traversals, leaf_size=args.leaf_size, seed=args.seed,
+                                threads=args.threads, progress=bar)
+    if args.json:
+        emit_json({"rays_per_cell": args.rays, "seed": args.seed,
+                   "article": {"triangle_tests": ARTICLE_TRIANGLE_TESTS, "box_tests": ARTICLE_BOX_TESTS},
+                   "results": [r.to_dict() for r in results]})
+        return 0
+    print(f"{args.rays:,} article rays per cell, seed {args.seed}; 'article' columns: the reference article's "
+          "figures; ratio = ours / article")
+    for title, attr, article in (("Triangle tests per ray", "tri_per_ray", ARTICLE_TRIANGLE_TESTS),
+                                 ("BBox tests per ray", "box_per_ray", ARTICLE_BOX_TESTS)):
+        headers = ["Model", "builder"]
+        for t in traversals:
+            headers += [TRAVERSAL_LABELS[t]] + (["article", "ratio"] if t in ARTICLE_TRAVERSALS else [])
+        rows = []
+        for mesh, (_, label) in ARTICLE_MESHES.items():
+            for b in builders:
+                row = [label, b]
+                for t in traversals:
+                    r = next(x for x in results if x.mesh == mesh and x.builder == b and x.traversal == t)
+                    ours = getattr(r, attr)
+                    row.append(f"{ours:.2f}")
+                    if t in ARTICLE_TRAVERSALS:
+                        ref = article[mesh][t]
+                        row += [f"{ref:.2f}", f"{ours / ref:.3f}"]
+                rows.append(row)
+        print()
+        print(format_table(headers, rows, title))
+    print()
+    print("hit rates: " + ", ".join(f"{r.mesh} {100 * r.hit_rate:.2f}%" for r in results
+                                    if r.traversal == "baseline" and r.builder == builders[0]))
+    return 0
+
+
+def run_throughput(args) -> int:
+    from tqdm import tqdm
+
+    from comparisons.throughput import ratio_to, throughput
+
+    builders = _builders(args)
+    configs = [(b, args.leaf_size, t) for b in builders for t in TRAVERSALS]
+    rows = []
+    with tqdm(total=len(ARTICLE_MESHES) * (len(configs) + 2), desc="throughput", unit="run",
+              disable=args.json) as bar:
+        for mesh in ARTICLE_MESHES:
+            rows += throughput(mesh, configs, args.rays, args.repeats, args.threads or None, args.seed,
+                               progress=bar)
+    ratios = ratio_to(rows)
+    if args.json:
+        emit_json({"rays": args.rays, "repeats": args.repeats,
+                   "rows": [dict(r.to_dict(), ratio_to_mitsuba=ratios.get((r.mesh, r.config))) for r in rows]})
+        return 0
+    table = []
+    for r in rows:
+        ratio = ratios.get((r.mesh, r.config))
+        table.append([r.mesh, r.tracer, r.config or "-", f"{r.mrays_per_s:.2f}",
+                      f"{ratio:.2f}" if ratio is not None else "1.00" if r.tracer == "mitsuba-llvm" else "-",
+                      f"{1e3 * r.build_seconds:.1f}",
+                      f"{r.memory_bytes / r.triangles:.1f}" if r.memory_bytes else "-",
+                      f"{100 * r.hit_rate:.2f}", f"{100 * r.agreement:.4f}" if r.agreement is not None else "-"])
+    print(format_table(["mesh", "tracer", "config", "Mrays/s", "x Mitsuba", "build ms", "bytes/tri", "hit %",
+                        "same prim %"], table,
+                       f"{args.rays:,} article rays, median of {args.repeats}, threads: "
+                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex)"))
+    return 0

@@ -1,0 +1,233 @@
+"""bbh.BBH: the Python face of the C++ core (build on construction, trace batches of rays)."""
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import _core
+from .validation import as_mesh_arrays
+
+TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3}
+BUILDERS = ("median", "sah")
+# median 1: the article's baseline counts (bench --table); sah 4: its cost model picks leaves up to 4.
+DEFAULT_LEAF_SIZE = {"median": 1, "sah": 4}
+
+
+@dataclass
+class Hits:
+    """Per-ray results: t (inf on a miss), prim (-1 on a miss), barycentrics u, v
+    (p = (1-u-v) p0 + u p1 + v p2), and with counters the per-ray box and triangle tests."""
+    t: np.ndarray
+    prim: np.ndarray
+    u: np.ndarray
+    v: np.ndarray
+    box_tests: np.ndarray | None = None
+    tri_tests: np.ndarray | None = None
+    totals: dict = field(default_factory=dict)
+
+    @property
+    def hit(self) -> np.ndarray:
+        return self.prim >= 0
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+def traversal_id(name: str) -> int:
+    try:
+        return TRAVERSALS[name]
+    except KeyError:
+        raise ValueError(f"unknown traversal '{name}' (expected one of {', '.join(TRAVERSALS)})") from None
+
+
+def _components(a, name: str):
+    """Three 1-D float32 views (x, y, z) of a ray array without copying where possible.
+
+    Accepts NumPy-like (N, 3) arrays and Dr.Jit 3-vectors (Array3f / Point3f / Vector3f,
+    whose x, y, z are separate buffers exported through DLPack).
+    """
+    if _is_drjit_vector(a):
+        return tuple(_drjit_component(c) for c in (a.x, a.y, a.z))
+    arr = np.asarray(a)
+    if arr.ndim != 2 or arr.shape[1] != 3:
+        raise ValueError(f"{name} must have shape (N, 3), got {arr.shape}")
+    if arr.dtype != np.float32:
+        if not np.issubdtype(arr.dtype, np.floating):
+            raise ValueError(f"{name} must be floating point, got dtype {arr.dtype}")
+        arr = arr.astype(np.float32)
+    return arr[:, 0], arr[:, 1], arr[:, 2]
+
+
+def _ray_components(origins, directions):
+    """Origin and direction components with a common length; Dr.Jit literals (size 1, e.g. a
+    pinhole camera's origin) are broadcast with stride 0, not copied."""
+    o = _components(origins, "origins")
+    d = _components(directions, "directions")
+    n = max(len(c) for c in o + d)
+    comps = []
+    for c in o + d:
+        if len(c) == 1 and n != 1:
+            c = np.broadcast_to(c, (n,))
+        elif len(c) != n:
+            raise ValueError(f"ray arrays disagree in length: {len(c)} vs {n} rays")
+        comps.append(c)
+    return tuple(comps[:3]), tuple(comps[3:]), n
+
+
+def _is_drjit(a) -> bool:
+    """Dr.Jit arrays, including Mitsuba's aliases (mitsuba.Point3f is a Dr.Jit type)."""
+    dr = sys.modules.get("drjit")
+    return dr is not None and dr.is_array_v(a)
+
+
+def _is_drjit_vector(a) -> bool:
+    if not _is_drjit(a):
+        return False
+    import drjit as dr
+
+    return dr.size_v(a) == 3 and dr.depth_v(a) == 2
+
+
+def _on_cuda_device(a) -> bool:
+    """True for arrays that live on a CUDA device (DLPack device type 2 = kDLCUDA, 13 = managed)."""
+    if _is_drjit_vector(a):
+        a = a.x
+    dev = getattr(a, "__dlpack_device__", None)
+    if dev is None or isinstance(a, np.ndarray):
+        return False
+    try:
+        return dev()[0] in (2, 13)
+    except Exception:
+        return False
+
+
+def _drjit_component(c):
+    import drjit as dr
+
+    dr.eval(c)
+    if dr.type_v(c) != dr.VarType.Float32 or dr.depth_v(c) != 1:
+        raise ValueError(f"Dr.Jit ray components must be float32, got {type(c).__name__}")
+    return np.from_dlpack(c)
+
+
+def _scalar_or_array(x, n: int, name: str):
+    if x is None:
+        return None
+    if np.isscalar(x):
+        return float(x)
+    if _is_drjit(x):
+        arr = _drjit_component(x)
+    else:
+        arr = np.asarray(x, dtype=np.float32)
+    if arr.shape == (1,) and n != 1:
+        return float(arr[0])  # a Dr.Jit literal broadcast over all rays
+    if arr.shape != (n,):
+        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {arr.shape}")
+    return arr
+
+
+class BBH:
+    """A bounding-box hierarchy over a triangle mesh, built on construction.
+
+    builder: 'median' (the article's: split at the median centroid along depth % 3) or
+    'sah' (binned surface-area heuristic, split axis stored per node).
+    leaf_size: median: split while a node holds more triangles; sah: largest leaf allowed.
+    max_depth: levels at most (<= 64, the bit trail's width); a leaf is forced at the last.
+    """
+
+    def __init__(self, vertices, faces, builder: str = "median", leaf_size: int | None = None,
+                 max_depth: int = _core.max_depth, sah_bins: int = 16, sah_traversal_cost: float = 1.0):
+        if builder not in BUILDERS:
+            raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
+        if leaf_size is None:
+            leaf_size = DEFAULT_LEAF_SIZE[builder]
+        if int(leaf_size) < 1:
+            raise ValueError(f"leaf_size must be at least 1, got {leaf_size}")
+        if not 1 <= int(max_depth) <= _core.max_depth:
+            raise ValueError(f"max_depth must be between 1 and {_core.max_depth}, got {max_depth}")
+        self.vertices, self.faces = as_mesh_arrays(vertices, faces)
+        self.builder = builder
+        self.leaf_size = int(leaf_size)
+        self._tree = _core.Tree(self.vertices, self.faces, builder, int(leaf_size), int(max_depth),
+                                int(sah_bins), float(sah_traversal_cost))
+
+    node_count = property(lambda self: self._tree.node_count)
+    leaf_count = property(lambda self: self._tree.leaf_count)
+    depth = property(lambda self: self._tree.depth, doc="levels of the tree (a lone leaf: 1)")
+    memory_bytes = property(lambda self: self._tree.memory_bytes)
+    build_seconds = property(lambda self: self._tree.build_seconds)
+    tri_count = property(lambda self: len(self.faces))
+
+    def node_table(self) -> dict:
+        """The node array as NumPy arrays (a copy), for inspection and tests."""
+        return {k: np.asarray(v) for k, v in self._tree.node_table().items()}
+
+    def trace(self, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur",
+              counters: bool = False, robust: bool = False, any_hit: bool = False,
+              threads: int | None = None) -> Hits:
+        """Traces rays; origins and directions are (N, 3) arrays or Dr.Jit 3-vectors.
+
+        Hits are accepted for tmin < t < tmax (defaults 0 and inf; scalars or per-ray arrays).
+        Rays with a NaN/inf component or a zero direction miss. Directions need not be
+        normalized: t is in units of the direction's length. With any_hit the first hit
+        found in range is returned (shadow rays), not necessarily the closest.
+        """
+        tid = traversal_id(traversal)
+        if _on_cuda_device(origins) or _on_cuda_device(directions):
+            from . import cuda
+
+            return cuda.trace(self, origins, directions, tmin, tmax, traversal=traversal, counters=counters,
+                              robust=robust, any_hit=any_hit)
+        o, d, n = _ray_components(origins, directions)
+        tmin_v, tmax_v = _scalar_or_array(tmin, n, "tmin"), _scalar_or_array(tmax, n, "tmax")
+        t = np.empty(n, np.float32)
+        u = np.empty(n, np.float32)
+        v = np.empty(n, np.float32)
+        prim = np.empty(n, np.int32)
+        box = np.zeros(n, np.uint32) if counters else None
+        tri = np.zeros(n, np.uint32) if counters else None
+        totals = _core.trace(
+            self._tree, *o, *d,
+            tmin_v if isinstance(tmin_v, np.ndarray) else None,
+            tmax_v if isinstance(tmax_v, np.ndarray) else None,
+            tmin_v if isinstance(tmin_v, float) else 0.0,
+            tmax_v if isinstance(tmax_v, float) else float("inf"),
+            t, u, v, prim, box, tri, tid, bool(any_hit), bool(robust), bool(counters), _threads(threads))
+        return Hits(t, prim, u, v, box, tri, totals)
+
+    def __repr__(self) -> str:
+        return (f"BBH(triangles={self.tri_count}, builder='{self.builder}', nodes={self.node_count}, "
+                f"depth={self.depth}, memory={self.memory_bytes / 1e6:.2f} MB)")
+
+
+def _threads(threads) -> int:
+    if threads is None:
+        return 0  # all hardware threads
+    if int(threads) < 1:
+        raise ValueError(f"threads must be at least 1, got {threads}")
+    return int(threads)
+
+
+def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robust: bool = False,
+                any_hit: bool = False, precision: str = "float32", threads: int | None = None) -> Hits:
+    """Reference: every ray against every triangle. precision='float64' intersects the
+    float32 inputs in double precision (watertight), the yardstick for error measurement."""
+    vs, fs = as_mesh_arrays(vertices, faces)
+    o, d, n = _ray_components(origins, directions)
+    tmin_v, tmax_v = _scalar_or_array(tmin, n, "tmin"), _scalar_or_array(tmax, n, "tmax")
+    args = (tmin_v if isinstance(tmin_v, np.ndarray) else None,
+            tmax_v if isinstance(tmax_v, np.ndarray) else None,
+            tmin_v if isinstance(tmin_v, float) else 0.0,
+            tmax_v if isinstance(tmax_v, float) else float("inf"))
+    dtype = {"float32": np.float32, "float64": np.float64}.get(precision)
+    if dtype is None:
+        raise ValueError(f"precision must be 'float32' or 'float64', got '{precision}'")
+    t, u, v = (np.empty(n, dtype) for _ in range(3))
+    prim = np.empty(n, np.int32)
+    if dtype is np.float64:
+        _core.brute_force_f64(vs, fs, *o, *d, *args, t, u, v, prim, _threads(threads))
+    else:
+        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads))
+    return Hits(t, prim, u, v)
