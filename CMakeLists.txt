@@ -29,23 +29,39 @@ endif()
 find_package(Threads REQUIRED)
 target_link_libraries(_core PRIVATE Threads::Threads)
 
-# CUDA: the device translation unit instantiates every traversal for sm_80 and sm_90 (+PTX).
+# CUDA: kernels for sm_80 and sm_90 plus PTX (JIT-compiled on newer GPUs), linked into _core
+# with the CUDA runtime statically, so that `import bbh` works without a GPU or a driver.
+# Without nvcc the stub answers "compiled without CUDA" and the package stays CPU-only.
+set(BBH_CUDA_FOUND OFF)
 if(BBH_CUDA)
   include(CheckLanguage)
   check_language(CUDA)
   if(CMAKE_CUDA_COMPILER)
     enable_language(CUDA)
-    set(CMAKE_CUDA_STANDARD 17)
-    set(CMAKE_CUDA_STANDARD_REQUIRED ON)
-    add_library(bbh_cuda OBJECT cuda_core/src/device_kernels.cu)
-    set_target_properties(bbh_cuda PROPERTIES CUDA_ARCHITECTURES "80-real;90-real;90-virtual")
-    target_include_directories(bbh_cuda PRIVATE cuda_core/include)
-    target_compile_options(bbh_cuda PRIVATE $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr>)
-    add_dependencies(_core bbh_cuda)
-    message(STATUS "mitsuba-bbh: CUDA translation unit compiled with ${CMAKE_CUDA_COMPILER}")
-  else()
-    message(STATUS "mitsuba-bbh: nvcc not found, CPU only")
+    find_package(CUDAToolkit REQUIRED)
+    set(BBH_CUDA_FOUND ON)
   endif()
+endif()
+target_sources(_core PRIVATE cuda_core/src/bindings_cuda.cpp)
+if(BBH_CUDA_FOUND)
+  set(CMAKE_CUDA_STANDARD 17)
+  set(CMAKE_CUDA_STANDARD_REQUIRED ON)
+  add_library(bbh_cuda OBJECT cuda_core/src/device_kernels.cu cuda_core/src/cuda_backend.cu)
+  set_target_properties(bbh_cuda PROPERTIES
+    CUDA_ARCHITECTURES "80-real;90-real;90-virtual"
+    CUDA_RUNTIME_LIBRARY Static
+    POSITION_INDEPENDENT_CODE ON)
+  target_include_directories(bbh_cuda PRIVATE cuda_core/include cuda_core/src)
+  # --fmad=false: the CPU build does not fuse a*b+c either, so both make the same float
+  # decisions (identical hits and counters); -fvisibility=hidden as for the rest of _core.
+  target_compile_options(bbh_cuda PRIVATE
+    $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr --fmad=false -Xcompiler=-fvisibility=hidden>)
+  target_link_libraries(_core PRIVATE bbh_cuda CUDA::cudart_static)
+  target_compile_definitions(_core PRIVATE BBH_WITH_CUDA)
+  message(STATUS "mitsuba-bbh: CUDA kernels built with ${CMAKE_CUDA_COMPILER} (sm_80, sm_90, PTX 9.0)")
+else()
+  target_sources(_core PRIVATE cuda_core/src/cuda_backend_stub.cpp)
+  message(STATUS "mitsuba-bbh: nvcc not found or BBH_CUDA=OFF: CPU only")
 endif()
 
 install(TARGETS _core LIBRARY DESTINATION bbh)

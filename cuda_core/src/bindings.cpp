@@ -14,6 +14,9 @@
 namespace nb = nanobind;
 using namespace nb::literals;
 
+// bindings_cuda.cpp: the CUDA functions (tree_view gives a Tree's host view).
+void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle));
+
 namespace {
 
 using FloatIn = nb::ndarray<const float, nb::ndim<1>, nb::device::cpu>;
@@ -199,6 +202,8 @@ NB_MODULE(_core, m) {
               bbh::article_rays_cpu(n, seed, bbh::Vec3{cx, cy, cz}, radius, origins.data(), directions.data(), threads);
           },
           "n"_a, "seed"_a, "cx"_a, "cy"_a, "cz"_a, "radius"_a, "origins"_a, "directions"_a, "threads"_a);
+
+    register_cuda(m, [](nb::handle tree) { return nb::cast<const Tree&>(tree).tree.view(); });
 
     m.def("brute_force",
           [](Mat3f vertices, Mat3i faces, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,

@@ -6,6 +6,12 @@
 namespace bbh {
 namespace {
 
+// Surface-area costs in double: float overflows for boxes beyond ~1e19 on a side.
+double half_area(const Box& b) {
+    const double ex = double(b.hi.x) - b.lo.x, ey = double(b.hi.y) - b.lo.y, ez = double(b.hi.z) - b.lo.z;
+    return ex * ey + ey * ez + ez * ex;
+}
+
 struct PrimRef {
     Box box;
     Vec3 centroid;
@@ -67,19 +73,19 @@ private:
         const size_t count = end - begin;
         Box cbox;
         for (size_t k = begin; k < end; ++k) cbox.grow(refs_[k].centroid);
-        const Vec3 ext = cbox.extent();
         const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
-        float best_cost = kInf;
+        double best_cost = kInf;
         int best_axis = -1;
         uint32_t best_bin = 0;
         std::vector<Box> bin_box(bins);
         std::vector<uint32_t> bin_count(bins);
-        std::vector<float> right_cost(bins);
+        std::vector<double> right_cost(bins);
         for (int a = 0; a < 3; ++a) {
-            if (!(ext[a] > 0.0f)) continue;
+            const double extent = double(cbox.hi[a]) - double(cbox.lo[a]);
+            if (!(extent > 0.0)) continue;
             std::fill(bin_box.begin(), bin_box.end(), Box{});
             std::fill(bin_count.begin(), bin_count.end(), 0u);
-            const float scale = float(bins) / ext[a];
+            const double scale = double(bins) / extent;
             for (size_t k = begin; k < end; ++k) {
                 const uint32_t b = bin_of(refs_[k].centroid[a], cbox.lo[a], scale, bins);
                 bin_box[b].grow(refs_[k].box);
@@ -91,21 +97,21 @@ private:
             for (uint32_t b = bins - 1; b > 0; --b) {
                 acc.grow(bin_box[b]);
                 n += bin_count[b];
-                right_cost[b] = n ? acc.half_area() * float(n) : 0.0f;
+                right_cost[b] = n ? half_area(acc) * double(n) : 0.0;
             }
             acc = Box{};
             n = 0;
             for (uint32_t b = 0; b + 1 < bins; ++b) {
                 acc.grow(bin_box[b]);
                 n += bin_count[b];
-                const float cost = (n ? acc.half_area() * float(n) : 0.0f) + right_cost[b + 1];
+                const double cost = (n ? half_area(acc) * double(n) : 0.0) + right_cost[b + 1];
                 if (n > 0 && n < count && cost < best_cost) {
                     best_cost = cost; best_axis = a; best_bin = b;
                 }
             }
         }
-        const float area = box.half_area();
-        const float leaf_cost = float(count);
+        const double area = half_area(box);
+        const double leaf_cost = double(count);
         if (best_axis < 0) {
             // All centroids coincide: no plane separates them. Split by index so the
             // build still terminates; keep small sets as one leaf.
@@ -114,11 +120,11 @@ private:
             mid = begin + count / 2;
             return true;
         }
-        const float split_cost = p_.sah_traversal_cost + (area > 0.0f ? best_cost / area : leaf_cost);
+        const double split_cost = p_.sah_traversal_cost + (area > 0.0 ? best_cost / area : leaf_cost);
         if (split_cost >= leaf_cost && count <= p_.leaf_size) return false;
         axis = uint32_t(best_axis);
-        const float scale = float(bins) / ext[axis];
-        const float lo = cbox.lo[axis];
+        const double scale = double(bins) / (double(cbox.hi[axis]) - double(cbox.lo[axis]));
+        const double lo = cbox.lo[axis];
         auto it = std::partition(refs_.begin() + begin, refs_.begin() + end, [&](const PrimRef& r) {
             return bin_of(r.centroid[axis], lo, scale, bins) <= best_bin;
         });
@@ -126,9 +132,9 @@ private:
         return true;
     }
 
-    static uint32_t bin_of(float c, float lo, float scale, uint32_t bins) {
-        const float f = (c - lo) * scale;
-        const uint32_t b = f > 0.0f ? uint32_t(f) : 0u;
+    static uint32_t bin_of(float c, double lo, double scale, uint32_t bins) {
+        const double f = (double(c) - lo) * scale;
+        const uint32_t b = f > 0.0 ? uint32_t(std::min(f, double(bins))) : 0u;
         return std::min(b, bins - 1);
     }
 

@@ -67,12 +67,13 @@ def _ray_components(origins, directions):
     d = _components(directions, "directions")
     n = max(len(c) for c in o + d)
     comps = []
-    for c in o + d:
-        if len(c) == 1 and n != 1:
-            c = np.broadcast_to(c, (n,))
-        elif len(c) != n:
-            raise ValueError(f"ray arrays disagree in length: {len(c)} vs {n} rays")
-        comps.append(c)
+    for name, group in (("origins", o), ("directions", d)):
+        for c in group:
+            if len(c) == 1 and n != 1:
+                c = np.broadcast_to(c, (n,))
+            elif len(c) != n:
+                raise ValueError(f"{name} has {len(c)} rays but the other ray array has {n}")
+            comps.append(c)
     return tuple(comps[:3]), tuple(comps[3:]), n
 
 

@@ -20,7 +20,8 @@ def as_mesh_arrays(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"vertices must be floating point, got dtype {v.dtype}")
     if f.size and not np.issubdtype(f.dtype, np.integer):
         raise ValueError(f"faces must be integers, got dtype {f.dtype}")
-    v32 = np.ascontiguousarray(v, dtype=np.float32)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow to inf is reported below
+        v32 = np.ascontiguousarray(v, dtype=np.float32)
     bad = ~np.isfinite(v32).all(axis=1)
     if bad.any():
         i = _first(bad)

@@ -5,7 +5,8 @@ import json
 import sys
 
 
-def emit_json(obj, stream=sys.stdout) -> None:
+def emit_json(obj, stream=None) -> None:
+    stream = stream or sys.stdout  # looked up per call: tests swap sys.stdout
     json.dump(obj, stream, indent=2, default=float)
     stream.write("\n")
 

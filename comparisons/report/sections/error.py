@@ -1,0 +1,145 @@
+"""Section 3: error against run time. (a) hit accuracy against throughput per intersection
+variant, measured against the float64 reference on the same rays; (b) image error against
+wall-clock time over an spp sweep, for bbh_path (accel=bbh, accel=mitsuba) and Mitsuba's path."""
+from __future__ import annotations
+
+from .. import model as m
+from ..settings import find_scene
+
+ID, TITLE = "error", "3. Error against run time"
+ZERO_FLOOR = 0.5   # a zero error is drawn at half of one ray in the rate (log axes cannot show 0)
+
+
+def run(ctx) -> dict:
+    blocks, data = [m.subheading("3a. Hit accuracy against throughput")], {}
+    acc_blocks, data["accuracy"] = _accuracy(ctx)
+    blocks += acc_blocks
+    blocks.append(m.subheading("3b. Image error against wall-clock time"))
+    conv_blocks, data["convergence"] = _convergence(ctx)
+    blocks += conv_blocks
+    return m.section(ID, TITLE, blocks, data)
+
+
+def _accuracy(ctx):
+    from comparisons.accuracy import WRONG_SURFACE_REL_T, accuracy, variant_count
+
+    rows = []
+    sizes = ctx.sizes
+    with ctx.bar(len(sizes.accuracy_rays) * variant_count(), "hit accuracy") as bar:
+        for mesh, n in sizes.accuracy_rays.items():
+            rows += accuracy(mesh, n, sizes.accuracy_timing_rays, sizes.throughput_repeats, ctx.ray_seed, progress=bar)
+    blocks = [
+        m.text("Each variant traces the same rays; its hits are compared with the float64 brute-force reference "
+               "(watertight, double precision). Ray sets: 'article' = the article's sphere rays, 'edge' = rays "
+               "from the same sphere aimed at random points (rounded to float32) on edges shared by two faces. "
+               "false miss: the reference hits, the variant misses; false hit: the reverse; wrong surface: both "
+               f"hit but t differs by more than {WRONG_SURFACE_REL_T:g} relative (the ray passed through an "
+               "edge to a surface behind it, or stopped short); t error: relative, over the other rays both hit. "
+               f"Mrays/s: production mode on {sizes.accuracy_timing_rays:,} article rays (median of "
+               f"{sizes.throughput_repeats}); the brute-force reference is timed on the compared article rays. "
+               "The reference's own errors are zero by definition."),
+        m.command("bbh report --sections error" + (" --quick" if ctx.mode == "quick" else "")),
+        m.table("accuracy", "Hit accuracy against the float64 reference",
+                [m.column("mesh"), m.column("variant"), m.column("ray set"), m.column("rays", ",d"),
+                 m.column("ref. hits", ",d"), m.column("false misses", ",d"), m.column("false hits", ",d"),
+                 m.column("wrong surface", ",d"), m.column("mismatch %", ".3f"), m.column("t err max", ".2e"),
+                 m.column("t err p99.9", ".2e"), m.column("Mrays/s", ".3g")],
+                [[r.mesh, r.variant, r.ray_set, r.rays, r.reference_hits, r.false_misses, r.false_hits,
+                  r.wrong_surface, 100 * r.hit_mismatch_rate, r.t_rel_err_max, r.t_rel_err_p999, r.mrays_per_s]
+                 for r in rows]),
+        m.figure(_plot_accuracy(ctx, rows),
+                 "Hit mismatch rate against the float64 reference (false misses + false hits + wrong surface, "
+                 "per ray) against throughput; hollow markers at the bottom edge are zero."),
+    ]
+    return blocks, [r.to_dict() for r in rows]
+
+
+def _plot_accuracy(ctx, rows) -> str:
+    meshes = list(dict.fromkeys(r.mesh for r in rows))
+    variants = list(dict.fromkeys(r.variant for r in rows))
+    fig = ctx.new_figure(5.0 * len(meshes), 4.2)
+    axes = fig.subplots(1, len(meshes), squeeze=False)[0]
+    cmap = {v: f"C{k}" for k, v in enumerate(variants)}
+    markers = {"article": "o", "edge": "^"}
+    for ax, mesh in zip(axes, meshes):
+        mine = [r for r in rows if r.mesh == mesh]
+        floor = ZERO_FLOOR / max(r.rays for r in mine)
+        for r in mine:
+            rate = r.hit_mismatch_rate
+            zero = rate == 0
+            ax.scatter(r.mrays_per_s, floor if zero else rate, marker=markers[r.ray_set], s=55,
+                       facecolors="none" if zero else cmap[r.variant], edgecolors=cmap[r.variant],
+                       label=f"{r.variant}" if r.ray_set == "article" else None)
+        ax.axhline(floor, color="gray", lw=0.6, ls=":")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("Mrays/s (production, article rays)")
+        ax.set_ylabel("hit mismatch rate vs float64")
+        ax.set_title(f"{mesh}  (circle: article rays, triangle: edge rays)", fontsize=9)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7, loc="upper left")
+    return ctx.save_figure(fig, "accuracy_vs_throughput")
+
+
+def _convergence(ctx):
+    try:
+        import bbh.mitsuba.render  # noqa: F401
+        from comparisons.convergence import RENDERERS, REL_MSE_EPS, convergence, render_count
+    except ImportError as e:
+        return [m.unavailable(f"image error curves: the Mitsuba plugin's renderer does not import ({e})")], None
+    sizes = ctx.sizes
+    scenes = {kind: find_scene(kind) for kind in ("cornell", "bunny")}
+    blocks, results = [], []
+    missing = [k for k, p in scenes.items() if p is None]
+    for k in missing:
+        blocks.append(m.unavailable(f"image error curves: no {'Cornell box' if k == 'cornell' else 'bunny'} "
+                                    "scene in scenes/"))
+    present = {k: p for k, p in scenes.items() if p is not None}
+    if not present:
+        return blocks, None
+    spps = sizes.convergence_spps
+    blocks.insert(0, m.text(
+        f"{sizes.convergence_res}x{sizes.convergence_res} px, spp sweep {', '.join(map(str, spps))}; reference: "
+        f"Mitsuba's native path at {sizes.convergence_ref_spp} spp with another seed. RMSE = sqrt(mean((x-r)^2)), "
+        f"relMSE = mean((x-r)^2 / (r^2 + {REL_MSE_EPS:g})) over pixels and RGB; time = the render's wall clock "
+        "(RenderResult.seconds) after a discarded warm-up render per renderer (kernel compilation not counted). "
+        "Curves flatten at the reference's own noise."))
+    blocks.insert(1, m.command("bbh report --sections error" + (" --quick" if ctx.mode == "quick" else "")))
+    with ctx.bar(len(present) * render_count(spps), "image error") as bar:
+        for kind, path in present.items():
+            try:
+                res = convergence(path, spps, sizes.convergence_res, sizes.convergence_ref_spp, ctx.seed,
+                                  progress=bar)
+            except Exception as e:  # a renderer still in progress: say so, keep the rest of the report
+                blocks.append(m.unavailable(f"image error curves on {path.name}: rendering failed "
+                                            f"({type(e).__name__}: {e})"))
+                continue
+            results.append(res)
+            blocks.append(m.table(
+                f"convergence-{res['scene']}", f"Image error against time: {path.name}",
+                [m.column("renderer"), m.column("spp", "d"), m.column("seconds", ".3f"), m.column("RMSE", ".4e"),
+                 m.column("relMSE", ".4e")],
+                [[p["renderer"], p["spp"], p["seconds"], p["rmse"], p["rel_mse"]] for p in res["points"]]))
+            blocks.append(m.figure(_plot_convergence(ctx, res, list(RENDERERS)),
+                                   f"RMSE and relMSE against wall-clock seconds, log-log: {path.name}."))
+    return blocks, results
+
+
+def _plot_convergence(ctx, res, renderers) -> str:
+    fig = ctx.new_figure(9.0, 3.8)
+    axes = fig.subplots(1, 2)
+    for ax, key, label in ((axes[0], "rmse", "RMSE"), (axes[1], "rel_mse", "relMSE")):
+        for k, name in enumerate(renderers):
+            pts = [p for p in res["points"] if p["renderer"] == name]
+            ax.plot([p["seconds"] for p in pts], [p[key] for p in pts], "o-", color=f"C{k}", label=name)
+            for p in pts:
+                ax.annotate(str(p["spp"]), (p["seconds"], p[key]), fontsize=6, xytext=(3, 3),
+                            textcoords="offset points")
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("wall-clock seconds")
+        ax.set_ylabel(label)
+        ax.grid(alpha=0.3, which="both")
+    axes[0].legend(fontsize=7)
+    fig.suptitle(f"{res['scene']}: error against time (labels: spp)", fontsize=10)
+    return ctx.save_figure(fig, f"convergence_{res['scene']}")
