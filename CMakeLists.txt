@@ -19,9 +19,12 @@ find_package(nanobind CONFIG REQUIRED)
 nanobind_add_module(_core NB_STATIC
   cuda_core/src/bindings.cpp
   cuda_core/src/builder.cpp
-  cuda_core/src/cpu_batch.cpp)
+  cuda_core/src/cpu_batch.cpp
+  cuda_core/src/wide_builder.cpp)
 target_include_directories(_core PRIVATE cuda_core/include cuda_core/src)
-target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra>)
+# No FMA contraction: the SIMD and scalar triangle tests must round alike, and the
+# watertight test relies on exactly antisymmetric edge functions.
+target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra -ffp-contract=off>)
 if(BBH_SANITIZE)
   target_compile_options(_core PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
   target_link_options(_core PRIVATE -fsanitize=address,undefined)

@@ -8,8 +8,9 @@ curve; the curves flatten where they reach the reference's own noise.
 Errors over all pixels and the RGB channels:
   RMSE   = sqrt(mean((x - r)^2))
   relMSE = mean((x - r)^2 / (r^2 + REL_MSE_EPS))   (the epsilon keeps black pixels finite)
-Time is `RenderResult.seconds` as `render_file` reports it, after one discarded warm-up render
-per renderer (so kernel compilation is not counted; Dr.Jit caches compiled kernels).
+Time is `RenderResult.seconds` as `render_file` reports it (the render's wall clock, which for
+accel=bbh includes building the BBH, reported apart as `build_seconds`), after one discarded
+warm-up render per renderer (so kernel compilation is not counted; Dr.Jit caches compiled kernels).
 """
 from __future__ import annotations
 
@@ -35,6 +36,7 @@ class ConvergencePoint:
     spp: int
     res: int
     seconds: float
+    build_seconds: float | None     # of `seconds`, building the BBH (inside the render; None: not reported)
     rmse: float
     rel_mse: float
 
@@ -79,7 +81,9 @@ def convergence(scene_path, spps, res: int, ref_spp: int, seed: int = 0, rendere
         for spp in spps:
             r = render_file(scene, spp=spp, res=res, seed=seed, **kwargs)
             rmse, rel = image_errors(r.image, ref.image)
-            points.append(ConvergencePoint(_name(scene), label, spp, res, float(r.seconds), rmse, rel))
+            build = (getattr(r, "timings", None) or {}).get("build_seconds")
+            points.append(ConvergencePoint(_name(scene), label, spp, res, float(r.seconds),
+                                           float(build) if build is not None else None, rmse, rel))
             if progress is not None:
                 progress.update(1)
     return {"scene": _name(scene), "path": scene, "res": res, "ref_spp": ref_spp,

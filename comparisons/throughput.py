@@ -37,15 +37,6 @@ class ThroughputRow:
         return d
 
 
-def _median_time(fn, repeats: int):
-    times, result = [], None
-    for _ in range(repeats):
-        start = time.perf_counter()
-        result = fn()
-        times.append(time.perf_counter() - start)
-    return statistics.median(times), times, result
-
-
 def peers_available(include_warp: bool = False) -> dict:
     """Peer classes that import here, by name."""
     peers = {}
@@ -67,12 +58,14 @@ def peers_available(include_warp: bool = False) -> dict:
 
 def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | None = None,
                seed: int = DEFAULT_SEED, peers=("mitsuba-llvm", "embreex"), progress=None) -> list[ThroughputRow]:
-    """configs: iterable of (builder, leaf_size or None, traversal)."""
+    """configs: iterable of (builder, leaf_size or None, traversal).
+
+    The repeats are interleaved (every tracer once per round) so that load from other
+    processes on a shared machine falls on all tracers alike; each row quotes its median."""
     v, f = bbh.named_mesh(mesh)
     o, d = bbh.article_rays(v, rays, seed)
-    rows: list[ThroughputRow] = []
-    reference = None
     available = peers_available(include_warp="warp-cpu" in peers)
+    runners = []  # (tracer, config, build_seconds, memory, run(), hits)
     for name in peers:
         if name not in available:
             continue
@@ -80,25 +73,33 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
         if name == "mitsuba-llvm":
             ray = peer.rays(o, d)
             peer.intersect(ray)  # warm-up: kernel compilation is not tracing
-            secs, times, _ = _median_time(lambda: peer.intersect(ray), repeats)
+            run = (lambda p, r: lambda: p.intersect(r))(peer, ray)
             hits = peer.trace(o, d)
         else:
-            peer.trace(o[:1024], d[:1024])
-            secs, times, hits = _median_time(lambda: peer.trace(o, d), repeats)
-        if reference is None:
-            reference = hits
-        rows.append(ThroughputRow(mesh, name, "", rays, secs, peer.build_seconds, None, len(f),
-                                  float(hits.hit.mean()), float((hits.prim == reference.prim).mean()), times))
+            hits = peer.trace(o, d)
+            run = (lambda p: lambda: p.trace(o, d))(peer)
+        runners.append((name, "", peer.build_seconds, None, run, hits))
         if progress is not None:
             progress.update(1)
     for builder, leaf_size, traversal in configs:
         bvh = bbh.BBH(v, f, builder=builder, leaf_size=leaf_size)
-        secs, times, hits = _median_time(lambda: bvh.trace(o, d, traversal=traversal, threads=threads), repeats)
-        agree = float((hits.prim == reference.prim).mean()) if reference is not None else None
-        rows.append(ThroughputRow(mesh, "bbh", f"{builder}/{traversal}", rays, secs, bvh.build_seconds,
-                                  bvh.memory_bytes, len(f), float(hits.hit.mean()), agree, times))
+        hits = bvh.trace(o, d, traversal=traversal, threads=threads)  # also builds lazy layouts
+        run = (lambda b, t: lambda: b.trace(o, d, traversal=t, threads=threads))(bvh, traversal)
+        runners.append(("bbh", f"{builder}/{traversal}", bvh.build_seconds, bvh.memory_bytes, run, hits))
         if progress is not None:
             progress.update(1)
+    times = [[] for _ in runners]
+    for _ in range(repeats):
+        for k, r in enumerate(runners):
+            start = time.perf_counter()
+            r[4]()
+            times[k].append(time.perf_counter() - start)
+    reference = runners[0][5] if runners else None
+    rows = []
+    for (tracer, config, build, memory, _, hits), ts in zip(runners, times):
+        agree = float((hits.prim == reference.prim).mean()) if reference is not None else None
+        rows.append(ThroughputRow(mesh, tracer, config, rays, statistics.median(ts), build, memory, len(f),
+                                  float(hits.hit.mean()), agree, ts))
     return rows
 
 

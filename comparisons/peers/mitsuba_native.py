@@ -67,10 +67,28 @@ class MitsubaNativePeer:
         dr.sync_thread()
         return pi
 
-    def trace(self, origins, directions) -> Hits:
-        pi = self.intersect(self.rays(origins, directions))
+    def trace(self, origins, directions, tmin=None, tmax=None) -> Hits:
+        """Hits of (N,3) rays; tmin/tmax are scalars or (N,) arrays (default 0 and inf).
+
+        tmax becomes the ray's maxt. Mitsuba 3 rays have no minimum distance, so a tmin is
+        applied as Mitsuba's own spawned rays do it: the origin moves to o + tmin d (float32)
+        and the reported t is measured from the original origin again."""
+        o = np.asarray(origins, np.float32)
+        d = np.asarray(directions, np.float32)
+        n = len(o)
+        t0 = None if tmin is None else np.broadcast_to(np.asarray(tmin, np.float32), (n,))
+        if t0 is not None:
+            with np.errstate(invalid="ignore"):  # NaN/inf rays stay NaN: Mitsuba misses them
+                o = (o + t0[:, None] * d).astype(np.float32)
+        ray = self.rays(o, d)
+        if tmax is not None:
+            t1 = np.broadcast_to(np.asarray(tmax, np.float32), (n,))
+            ray.maxt = self.mi.Float(np.ascontiguousarray(t1 - t0 if t0 is not None else t1, dtype=np.float32))
+        pi = self.intersect(ray)
         t = np.array(pi.t, dtype=np.float32)
         hit = np.isfinite(t)
+        if t0 is not None:
+            t = np.where(hit, t + t0, np.inf).astype(np.float32)
         prim = np.where(hit, np.array(pi.prim_index, dtype=np.int64), -1).astype(np.int32)
         uv = np.array(pi.prim_uv, dtype=np.float32)
         return Hits(np.where(hit, t, np.inf).astype(np.float32), prim, uv[0], uv[1])

@@ -34,9 +34,9 @@ class Sizes:
         return asdict(self)
 
 
-FULL = Sizes(article_rays=1_000_000, throughput_rays=1_000_000, throughput_repeats=3,
-             accuracy_rays={"bunny": 5_000, "suzanne": 50_000}, accuracy_timing_rays=1_000_000,
-             convergence_res=128, convergence_spps=(1, 2, 4, 8, 16, 32, 64), convergence_ref_spp=1024,
+FULL = Sizes(article_rays=2_000_000, throughput_rays=1_000_000, throughput_repeats=3,
+             accuracy_rays={"bunny": 10_000, "suzanne": 100_000}, accuracy_timing_rays=1_000_000,
+             convergence_res=128, convergence_spps=(1, 2, 4, 8, 16, 32, 64, 128, 256), convergence_ref_spp=4096,
              cost_res=128, cost_spp=4, diff_res=64, diff_spp=16, stability_rays=100_000)
 
 QUICK = Sizes(article_rays=20_000, throughput_rays=20_000, throughput_repeats=1,
@@ -53,9 +53,14 @@ def find_scene(kind: str, scene_dir: Path = SCENE_DIR) -> Path | None:
     """The Cornell box ('cornell') or the bunny-alone scene ('bunny') by file name."""
     scenes = project_scenes(scene_dir)
     if kind == "cornell":
-        hits = [p for p in scenes if "cornell" in p.stem.lower()]
+        hits = [p for p in scenes if _is_cornell(p)]
     elif kind == "bunny":
-        hits = [p for p in scenes if "bunny" in p.stem.lower() and "cornell" not in p.stem.lower()]
+        hits = [p for p in scenes if "bunny" in p.stem.lower() and not _is_cornell(p)]
     else:
         raise ValueError(f"unknown scene kind '{kind}' (expected 'cornell' or 'bunny')")
     return hits[0] if hits else None
+
+
+def _is_cornell(path: Path) -> bool:
+    name = path.stem.lower()
+    return "cornell" in name or "cbox" in name

@@ -10,12 +10,13 @@
 
 #include "builder.h"
 #include "cpu_batch.h"
+#include "wide_builder.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
 
-// bindings_cuda.cpp: the CUDA functions (tree_view gives a Tree's host view).
-void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle));
+// bindings_cuda.cpp: the CUDA functions (tree_view: a Tree's host view with what the traversal needs).
+void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle tree, int traversal));
 
 namespace {
 
@@ -29,8 +30,29 @@ bbh::StridedFloat strided(const FloatIn& a) { return {a.data(), int64_t(a.stride
 // A built tree owning its arrays; exposed to Python as _core.Tree.
 struct Tree {
     bbh::BuiltTree tree;
+    bbh::WideTree wide;      // built on the first wide traversal: scenes that never ask pay nothing
+    bool wide_built = false;
     double build_seconds = 0.0;
+    double wide_build_seconds = 0.0;
     std::string builder;
+
+    // Called with the GIL held, so two Python threads cannot build it twice.
+    const Tree& for_traversal(int traversal) {
+        if (traversal == int(bbh::Traversal::Wide) && !wide_built) {
+            const auto start = std::chrono::steady_clock::now();
+            wide = bbh::collapse_to_wide(tree);
+            wide_build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            wide_built = true;
+        }
+        return *this;
+    }
+    bbh::BBHView view() const {
+        bbh::BBHView v = tree.view();
+        v.wide_nodes = wide.nodes.data();
+        v.wide_node_count = uint32_t(wide.nodes.size());
+        v.wide_blocks = wide.blocks.data();
+        return v;
+    }
 
     Tree(Mat3f vertices, Mat3i faces, const bbh::BuildParams& p) : builder(p.builder) {
         const auto start = std::chrono::steady_clock::now();
@@ -42,7 +64,7 @@ struct Tree {
     }
     size_t memory_bytes() const {
         return tree.nodes.size() * sizeof(bbh::Node) + tree.verts.size() * sizeof(bbh::Vec3) +
-               tree.prim_ids.size() * sizeof(int32_t);
+               tree.prim_ids.size() * sizeof(int32_t) + wide.memory_bytes();
     }
 };
 
@@ -129,6 +151,10 @@ NB_MODULE(_core, m) {
         .def_prop_ro("tri_count", [](const Tree& t) { return t.tree.prim_ids.size(); })
         .def_prop_ro("memory_bytes", &Tree::memory_bytes)
         .def_prop_ro("build_seconds", [](const Tree& t) { return t.build_seconds; })
+        .def_prop_ro("wide_build_seconds", [](const Tree& t) { return t.wide_build_seconds; })
+        .def_prop_ro("wide_node_count", [](const Tree& t) { return t.wide.nodes.size(); })
+        .def("prepare", [](Tree& t, int traversal) { t.for_traversal(traversal); },
+             "traversal"_a, "Builds what a traversal needs (the wide layout) ahead of the first trace.")
         .def_prop_ro("builder", [](const Tree& t) { return t.builder; })
         .def("node_table",
              [](const Tree& t) {
@@ -150,7 +176,7 @@ NB_MODULE(_core, m) {
              });
 
     m.def("trace",
-          [](const Tree& tree, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
+          [](Tree& tree, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
              std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
              Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, std::optional<Out1<uint32_t>> box_tests,
              std::optional<Out1<uint32_t>> tri_tests, int traversal, bool any_hit, bool robust, bool counters,
@@ -164,10 +190,11 @@ NB_MODULE(_core, m) {
               if (box_tests) out.box_tests = checked_out(*box_tests, rays.count, "box_tests");
               if (tri_tests) out.tri_tests = checked_out(*tri_tests, rays.count, "tri_tests");
               const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
+              tree.for_traversal(traversal);
               bbh::CounterTotals totals;
               {
                   nb::gil_scoped_release release;
-                  totals = bbh::trace_cpu(tree.tree.view(), rays, out, opt, threads);
+                  totals = bbh::trace_cpu(tree.view(), rays, out, opt, threads);
               }
               return totals_dict(totals);
           },
@@ -176,14 +203,15 @@ NB_MODULE(_core, m) {
           "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a, "threads"_a);
 
     m.def("bench_article",
-          [](const Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,
+          [](Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,
              bool any_hit, bool robust, bool counters, int threads) {
               if (n < 0) throw nb::value_error("ray count must not be negative");
               const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
+              tree.for_traversal(traversal);
               bbh::ArticleBench r;
               {
                   nb::gil_scoped_release release;
-                  r = bbh::bench_article_cpu(tree.tree.view(), n, seed, bbh::Vec3{cx, cy, cz}, radius, opt, threads);
+                  r = bbh::bench_article_cpu(tree.view(), n, seed, bbh::Vec3{cx, cy, cz}, radius, opt, threads);
               }
               nb::dict d = totals_dict(r.totals);
               d["seconds"] = r.seconds;
@@ -203,7 +231,10 @@ NB_MODULE(_core, m) {
           },
           "n"_a, "seed"_a, "cx"_a, "cy"_a, "cz"_a, "radius"_a, "origins"_a, "directions"_a, "threads"_a);
 
-    register_cuda(m, [](nb::handle tree) { return nb::cast<const Tree&>(tree).tree.view(); });
+    register_cuda(m, [](nb::handle tree, int traversal) {
+        make_options(traversal, false, false, false);  // rejects an unknown id
+        return nb::cast<Tree&>(tree).for_traversal(traversal).view();
+    });
 
     m.def("brute_force",
           [](Mat3f vertices, Mat3i faces, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,

@@ -52,13 +52,18 @@ T* output(DevOut& a, const char* name, int64_t n, int device, std::initializer_l
     return static_cast<T*>(a.data());
 }
 
+// The wide traversal reads the 4-wide layout, uploaded only when the host tree has it.
+bool complete_for(const bbh::cuda::DeviceTree& tree, int traversal) {
+    return traversal != int(bbh::Traversal::Wide) || tree.view().wide_nodes != nullptr;
+}
+
 void check(const std::string& error) {
     if (!error.empty()) throw std::runtime_error("CUDA: " + error);
 }
 
 }  // namespace
 
-void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle)) {
+void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle tree, int traversal)) {
     m.def("cuda_status",
           []() {
               const bbh::cuda::DeviceStatus s = bbh::cuda::device_status();
@@ -68,11 +73,13 @@ void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle)) {
 
     nb::class_<bbh::cuda::DeviceTree>(m, "CudaTree", "a copy of a Tree in device memory, freed with this object")
         .def_prop_ro("device", &bbh::cuda::DeviceTree::device)
-        .def_prop_ro("memory_bytes", &bbh::cuda::DeviceTree::bytes);
+        .def_prop_ro("memory_bytes", &bbh::cuda::DeviceTree::bytes)
+        .def("complete_for", &complete_for, "traversal"_a,
+             "whether the uploaded arrays include what this traversal reads (the wide layout is optional)");
 
     m.def("cuda_upload",
-          [tree_view](nb::handle tree, int device) {
-              const bbh::BBHView host = tree_view(tree);
+          [tree_view](nb::handle tree, int device, int traversal) {
+              const bbh::BBHView host = tree_view(tree, traversal);
               auto* dev = new bbh::cuda::DeviceTree();
               std::string err;
               {
@@ -85,7 +92,8 @@ void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle)) {
               }
               return dev;
           },
-          "tree"_a, "device"_a, nb::rv_policy::take_ownership);
+          "tree"_a, "device"_a, "traversal"_a, nb::rv_policy::take_ownership,
+          "Copies the tree (and what `traversal` needs) to a device.");
 
     m.def("cuda_trace",
           [](const bbh::cuda::DeviceTree& tree, int64_t n, DevIn ox, DevIn oy, DevIn oz, DevIn dx, DevIn dy, DevIn dz,
@@ -94,6 +102,8 @@ void register_cuda(nb::module_& m, bbh::BBHView (*tree_view)(nb::handle)) {
              DevOut totals, int traversal, bool any_hit, bool robust, bool counters, uintptr_t stream) {
               if (n < 0) throw nb::value_error("ray count must not be negative");
               if (traversal < 0 || traversal >= bbh::kTraversalCount) throw nb::value_error("unknown traversal id");
+              if (!complete_for(tree, traversal))
+                  throw nb::value_error("the device tree lacks this traversal's arrays: upload it for this traversal");
               const int dev = tree.device();
               bbh::RayBatch rays;
               rays.count = n;

@@ -4,6 +4,7 @@
 
 #include <cstring>
 
+#include "bbh/wide.h"
 #include "cuda_backend.h"
 
 namespace bbh::cuda {
@@ -17,6 +18,21 @@ std::string error_text(const char* what, cudaError_t err) {
 }
 
 size_t align_up(size_t x) { return (x + 255) & ~size_t(255); }
+
+// The view does not carry the number of triangle blocks of the wide layout: it is one past
+// the last block any wide leaf slot refers to.
+size_t wide_block_count(const BBHView& v) {
+    size_t count = 0;
+    for (uint32_t i = 0; i < v.wide_node_count; ++i)
+        for (int k = 0; k < kWideWidth; ++k) {
+            const WideNode& n = v.wide_nodes[i];
+            if (n.leaf_tris[k] > 0 && n.child[k] >= 0) {
+                const size_t end = size_t(n.child[k]) + (n.leaf_tris[k] + kWideWidth - 1) / kWideWidth;
+                if (end > count) count = end;
+            }
+        }
+    return count;
+}
 
 }  // namespace
 
@@ -82,19 +98,34 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
     release();
     cudaError_t err = cudaSetDevice(device);
     if (err != cudaSuccess) return error_text("cudaSetDevice failed", err);
-    const size_t node_bytes = size_t(host.node_count) * sizeof(Node);
-    const size_t vert_bytes = size_t(host.tri_count) * 3 * sizeof(Vec3);
-    const size_t prim_bytes = size_t(host.tri_count) * sizeof(int32_t);
-    const size_t vert_off = align_up(node_bytes), prim_off = vert_off + align_up(vert_bytes);
-    const size_t total = prim_off + align_up(prim_bytes) + 256;  // never a zero-byte allocation
+    // Every array the view points to, in one allocation at 256-byte aligned offsets; the
+    // wide layout only when the host tree has it (it is built on the first wide trace).
+    struct Part {
+        const void* src;
+        size_t bytes;
+        size_t offset;
+    };
+    Part parts[] = {
+        {host.nodes, size_t(host.node_count) * sizeof(Node), 0},
+        {host.verts, size_t(host.tri_count) * 3 * sizeof(Vec3), 0},
+        {host.prim_ids, size_t(host.tri_count) * sizeof(int32_t), 0},
+        {host.wide_nodes, host.wide_nodes ? size_t(host.wide_node_count) * sizeof(WideNode) : 0, 0},
+        {host.wide_blocks, host.wide_blocks ? wide_block_count(host) * sizeof(TriBlock) : 0, 0},
+    };
+    size_t total = 0;
+    for (Part& p : parts) {
+        p.offset = total;
+        total += align_up(p.bytes);
+    }
+    total += 256;  // never a zero-byte allocation
     void* block = nullptr;
     err = cudaMalloc(&block, total);
     if (err != cudaSuccess) return error_text("cudaMalloc of the tree failed", err);
     char* base = static_cast<char*>(block);
     // Synchronous copies: the tree is uploaded once, before any launch that reads it.
-    err = cudaMemcpy(base, host.nodes, node_bytes, cudaMemcpyHostToDevice);
-    if (err == cudaSuccess) err = cudaMemcpy(base + vert_off, host.verts, vert_bytes, cudaMemcpyHostToDevice);
-    if (err == cudaSuccess) err = cudaMemcpy(base + prim_off, host.prim_ids, prim_bytes, cudaMemcpyHostToDevice);
+    for (const Part& p : parts) {
+        if (err == cudaSuccess && p.bytes) err = cudaMemcpy(base + p.offset, p.src, p.bytes, cudaMemcpyHostToDevice);
+    }
     if (err != cudaSuccess) {
         cudaFree(block);
         return error_text("copying the tree to the device failed", err);
@@ -102,9 +133,12 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
     block_ = block;
     bytes_ = total;
     device_ = device;
-    view_ = BBHView{reinterpret_cast<const Node*>(base), host.node_count,
-                    reinterpret_cast<const Vec3*>(base + vert_off), reinterpret_cast<const int32_t*>(base + prim_off),
-                    host.tri_count};
+    view_ = host;
+    view_.nodes = reinterpret_cast<const Node*>(base + parts[0].offset);
+    view_.verts = reinterpret_cast<const Vec3*>(base + parts[1].offset);
+    view_.prim_ids = reinterpret_cast<const int32_t*>(base + parts[2].offset);
+    view_.wide_nodes = host.wide_nodes ? reinterpret_cast<const WideNode*>(base + parts[3].offset) : nullptr;
+    view_.wide_blocks = host.wide_blocks ? reinterpret_cast<const TriBlock*>(base + parts[4].offset) : nullptr;
     return {};
 }
 

@@ -9,10 +9,14 @@ import numpy as np
 from . import _core
 from .validation import as_mesh_arrays
 
-TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3}
+TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4}
 BUILDERS = ("median", "sah")
 # median 1: the article's baseline counts (bench --table); sah 4: its cost model picks leaves up to 4.
 DEFAULT_LEAF_SIZE = {"median": 1, "sah": 4}
+# What scenes (the Mitsuba plugin, its CLI and experiments) use unless told otherwise: the
+# fastest configuration measured by `bbh bench --throughput`, not the article's.
+SCENE_BUILDER = "sah"
+SCENE_TRAVERSAL = "wide"
 
 
 @dataclass

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import functools
+import numbers
 import os
 import sys
 from collections.abc import Mapping
@@ -244,13 +245,14 @@ class DeviceTotals(Mapping):
         return repr(self._read())
 
 
-def device_tree(bvh, device: int):
+def device_tree(bvh, device: int, traversal_id: int):
     """The BBH's tree on `device`, uploaded on first use and cached on the BBH object (freed
-    with it)."""
+    with it); uploaded again, with the wide layout, the first time a traversal needs it."""
     cache = bvh.__dict__.setdefault("_cuda_trees", {})
     tree = cache.get(device)
-    if tree is None:
-        tree = cache[device] = _core.cuda_upload(bvh._tree, int(device))
+    if tree is None or not tree.complete_for(traversal_id):
+        cache.pop(device, None)  # free the old copy first
+        tree = cache[device] = _core.cuda_upload(bvh._tree, int(device), int(traversal_id))
     return tree
 
 
@@ -258,7 +260,7 @@ def _scalar_or_per_ray(x, adapter, n, name):
     """(array or None, scalar default) for tmin/tmax; size-1 arrays are broadcast scalars."""
     if x is None:
         return None, None
-    if isinstance(x, (int, float)):
+    if isinstance(x, numbers.Real):  # Python and NumPy scalars
         return None, float(x)
     arr = adapter.per_ray(x, name)
     if len(arr) == 1 and n != 1:
@@ -275,12 +277,14 @@ def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirh
     sync=True waits for the kernel before returning (for timing); otherwise the results are
     ordered on the rays' stream as described in the module docstring.
     """
-    from .core import Hits, traversal_id
+    from .core import Hits, _on_cuda_device, traversal_id
 
     ok, why = available()
     if not ok:
         raise ValueError(f"the rays are CUDA arrays but the GPU path cannot run: {why}")
     tid = traversal_id(traversal)
+    if not (_on_cuda_device(origins) and _on_cuda_device(directions)):
+        raise ValueError("origins and directions must both be CUDA arrays (or both host arrays)")
     lib_o, lib_d = _library(origins), _library(directions)
     if lib_o != lib_d:
         raise ValueError(f"origins ({lib_o}) and directions ({lib_d}) come from different array libraries")
@@ -295,7 +299,7 @@ def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirh
     tmax_a, tmax_s = _scalar_or_per_ray(tmax, adapter, n, "tmax")
 
     device = _device_id(o[0])
-    tree = device_tree(bvh, device)
+    tree = device_tree(bvh, device, tid)
     t, u, v = (adapter.empty(n, "f32") for _ in range(3))
     prim = adapter.empty(n, "i32")
     box = adapter.empty(n, "u32") if counters else None

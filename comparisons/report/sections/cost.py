@@ -39,7 +39,8 @@ def run(ctx) -> dict:
     blocks = [m.text(f"`bbh_cost` at {ctx.sizes.cost_res}x{ctx.sizes.cost_res} px, {ctx.sizes.cost_spp} spp, "
                      "builder median (the default): the per-pixel mean, over the pixel's camera rays, of box "
                      "tests and triangle tests. One colour scale per scene and quantity, shared by all "
-                     "traversals.")]
+                     "traversals."),
+              m.command("bbh report --sections cost" + (" --quick" if ctx.mode == "quick" else ""))]
     for kind, path in scenes.items():
         if path is None:
             blocks.append(m.unavailable(f"no {'Cornell box' if kind == 'cornell' else 'bunny'} scene in scenes/"))
@@ -59,8 +60,6 @@ def run(ctx) -> dict:
                 blocks.append(m.unavailable(f"cost heatmaps of {path.name}: rendering failed "
                                             f"({type(e).__name__}: {e})"))
                 continue
-            blocks.append(m.command(f"bbh render {path.relative_to(path.parents[1])} --integrator bbh_cost "
-                                    f"--res {ctx.sizes.cost_res} --spp {ctx.sizes.cost_spp} --traversal TRAVERSAL"))
             for t in traversals:
                 stats = [path.stem, t] + [f(images[t][c]) for c in CHANNELS for f in (np.mean, np.max)]
                 rows.append(stats)

@@ -3,6 +3,8 @@ variant, measured against the float64 reference on the same rays; (b) image erro
 wall-clock time over an spp sweep, for bbh_path (accel=bbh, accel=mitsuba) and Mitsuba's path."""
 from __future__ import annotations
 
+import numpy as np
+
 from .. import model as m
 from ..settings import find_scene
 
@@ -68,16 +70,22 @@ def _plot_accuracy(ctx, rows) -> str:
             rate = r.hit_mismatch_rate
             zero = rate == 0
             ax.scatter(r.mrays_per_s, floor if zero else rate, marker=markers[r.ray_set], s=55,
-                       facecolors="none" if zero else cmap[r.variant], edgecolors=cmap[r.variant],
-                       label=f"{r.variant}" if r.ray_set == "article" else None)
+                       facecolors="none" if zero else cmap[r.variant], edgecolors=cmap[r.variant])
         ax.axhline(floor, color="gray", lw=0.6, ls=":")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        top = max([r.hit_mismatch_rate for r in mine] + [floor * 10])
+        ax.set_ylim(floor / 2, top * 2)
+        _major_labels_only(ax)
         ax.set_xlabel("Mrays/s (production, article rays)")
         ax.set_ylabel("hit mismatch rate vs float64")
         ax.set_title(f"{mesh}  (circle: article rays, triangle: edge rays)", fontsize=9)
         ax.grid(alpha=0.3, which="both")
-    axes[0].legend(fontsize=7, loc="upper left")
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], ls="", marker="s", color=cmap[v], label=v) for v in variants]
+    handles += [Line2D([], [], ls="", marker=mk, color="black", label=f"{name} rays") for name, mk in markers.items()]
+    axes[0].legend(handles=handles, fontsize=7, loc="upper left")
     return ctx.save_figure(fig, "accuracy_vs_throughput")
 
 
@@ -102,7 +110,8 @@ def _convergence(ctx):
         f"{sizes.convergence_res}x{sizes.convergence_res} px, spp sweep {', '.join(map(str, spps))}; reference: "
         f"Mitsuba's native path at {sizes.convergence_ref_spp} spp with another seed. RMSE = sqrt(mean((x-r)^2)), "
         f"relMSE = mean((x-r)^2 / (r^2 + {REL_MSE_EPS:g})) over pixels and RGB; time = the render's wall clock "
-        "(RenderResult.seconds) after a discarded warm-up render per renderer (kernel compilation not counted). "
+        "(RenderResult.seconds; for accel=bbh it includes building the BBH, shown apart) after a discarded "
+        "warm-up render per renderer (kernel compilation not counted). "
         "Curves flatten at the reference's own noise."))
     blocks.insert(1, m.command("bbh report --sections error" + (" --quick" if ctx.mode == "quick" else "")))
     with ctx.bar(len(present) * render_count(spps), "image error") as bar:
@@ -117,9 +126,10 @@ def _convergence(ctx):
             results.append(res)
             blocks.append(m.table(
                 f"convergence-{res['scene']}", f"Image error against time: {path.name}",
-                [m.column("renderer"), m.column("spp", "d"), m.column("seconds", ".3f"), m.column("RMSE", ".4e"),
-                 m.column("relMSE", ".4e")],
-                [[p["renderer"], p["spp"], p["seconds"], p["rmse"], p["rel_mse"]] for p in res["points"]]))
+                [m.column("renderer"), m.column("spp", "d"), m.column("seconds", ".3f"),
+                 m.column("of which BBH build", ".3f"), m.column("RMSE", ".4e"), m.column("relMSE", ".4e")],
+                [[p["renderer"], p["spp"], p["seconds"], p["build_seconds"], p["rmse"], p["rel_mse"]]
+                 for p in res["points"]]))
             blocks.append(m.figure(_plot_convergence(ctx, res, list(RENDERERS)),
                                    f"RMSE and relMSE against wall-clock seconds, log-log: {path.name}."))
     return blocks, results
@@ -137,9 +147,22 @@ def _plot_convergence(ctx, res, renderers) -> str:
                             textcoords="offset points")
         ax.set_xscale("log")
         ax.set_yscale("log")
+        _major_labels_only(ax)
         ax.set_xlabel("wall-clock seconds")
         ax.set_ylabel(label)
         ax.grid(alpha=0.3, which="both")
     axes[0].legend(fontsize=7)
     fig.suptitle(f"{res['scene']}: error against time (labels: spp)", fontsize=10)
     return ctx.save_figure(fig, f"convergence_{res['scene']}")
+
+
+def _major_labels_only(ax):
+    """Labels at 1, 2, 5 x 10^k only: matplotlib labels every minor tick of a log axis that spans
+    less than a decade, and those labels overlap."""
+    from matplotlib.ticker import FormatStrFormatter, LogLocator, NullFormatter
+
+    for axis, (lo, hi) in ((ax.xaxis, ax.get_xlim()), (ax.yaxis, ax.get_ylim())):
+        decades = np.log10(hi / lo) if lo > 0 and hi > lo else 0.0
+        axis.set_major_locator(LogLocator(base=10, subs=(1.0, 2.0, 5.0) if decades < 1.5 else (1.0,)))
+        axis.set_major_formatter(FormatStrFormatter("%.3g"))
+        axis.set_minor_formatter(NullFormatter())

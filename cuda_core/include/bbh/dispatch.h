@@ -33,6 +33,7 @@ void dispatch_options(const TraceOptions& o, F&& f) {
         case Traversal::Cutoff: with_any_hit(TraversalTag<Traversal::Cutoff>{}); break;
         case Traversal::DirHeur: with_any_hit(TraversalTag<Traversal::DirHeur>{}); break;
         case Traversal::Ordered: with_any_hit(TraversalTag<Traversal::Ordered>{}); break;
+        case Traversal::Wide: with_any_hit(TraversalTag<Traversal::Wide>{}); break;
     }
 }
 

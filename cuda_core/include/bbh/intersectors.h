@@ -15,7 +15,9 @@ struct FastIntersector {
     }
 };
 
-// Robust mode: watertight triangle test and conservative boxes; no leak through shared edges.
+// Robust mode: watertight triangle test with error bounds and a double fallback (it decides
+// hit or miss exactly as the float64 reference does) and conservative boxes; no leak through
+// shared edges or vertices.
 struct RobustIntersector {
     static constexpr bool conservative_boxes = true;
     using RayData = WatertightRay<float>;

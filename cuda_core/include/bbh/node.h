@@ -18,12 +18,18 @@ struct Node {
 static_assert(sizeof(Node) == 48, "node layout changed");
 
 // Non-owning view handed to traversals; valid on the host or the device.
+struct WideNode;
+struct TriBlock;
 struct BBHView {
     const Node* nodes = nullptr;
     uint32_t node_count = 0;
     const Vec3* verts = nullptr;     // 3 vertices per triangle, in leaf order
     const int32_t* prim_ids = nullptr;  // leaf order -> caller's triangle index
     uint32_t tri_count = 0;
+    // The 4-wide layout, built on demand for the wide traversal (null until then).
+    const WideNode* wide_nodes = nullptr;
+    uint32_t wide_node_count = 0;
+    const TriBlock* wide_blocks = nullptr;
 };
 
 }  // namespace bbh

@@ -7,6 +7,7 @@
 #include "counters.h"
 #include "intersectors.h"
 #include "node.h"
+#include "wide.h"
 
 namespace bbh {
 
@@ -15,8 +16,9 @@ enum class Traversal : int {
     Cutoff = 1,    // article: + early cutoff (skip boxes not nearer than the best hit)
     DirHeur = 2,   // article: + ray-direction heuristic, stackless with a bit trail
     Ordered = 3,   // nearer child by actual entry distance, small fixed stack
+    Wide = 4,      // 4-wide tree, child boxes in the parent, children sorted by entry distance
 };
-constexpr int kTraversalCount = 4;
+constexpr int kTraversalCount = 5;
 
 namespace detail {
 
@@ -162,6 +164,11 @@ BBH_HD Hit trace_ray(const BBHView& bvh, const Ray& ray, Counter& counter) {
     if (T == Traversal::Cutoff) detail::traverse_skip<true, AnyHit, Isect>(bvh, ray, rd, best, counter);
     if (T == Traversal::DirHeur) detail::traverse_dirheur<AnyHit, Isect>(bvh, ray, rd, best, counter);
     if (T == Traversal::Ordered) detail::traverse_ordered<AnyHit, Isect>(bvh, ray, rd, best, counter);
+    if (T == Traversal::Wide) {
+        const WideView w{bvh.wide_nodes, bvh.wide_node_count, bvh.wide_blocks};
+        detail::traverse_wide<AnyHit, Isect>(w, ray, rd, best, counter);
+        return best.found() ? best : Hit{};  // blocks store the caller's triangle index already
+    }
     if (!best.found()) return Hit{};
     best.prim = bvh.prim_ids[best.prim];
     return best;

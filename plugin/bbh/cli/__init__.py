@@ -6,7 +6,7 @@ import importlib
 import sys
 
 # Subcommand modules, in the order --help lists them.
-SUBCOMMANDS = ["bench"]
+SUBCOMMANDS = ["bench", "render", "diff", "report", "stability"]
 
 
 def build_parser() -> argparse.ArgumentParser:

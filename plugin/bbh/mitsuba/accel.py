@@ -14,6 +14,7 @@ import time
 
 import numpy as np
 
+from ..core import SCENE_BUILDER, SCENE_TRAVERSAL
 from .convert import hits_to_drjit
 from .scene_parts import ScenePieces, scene_pieces
 
@@ -127,7 +128,7 @@ class BBHSceneAccel(_AccelBase):
     """
     name = "bbh"
 
-    def __init__(self, scene, mi, builder="median", traversal="dirheur", robust=False, leaf_size=None,
+    def __init__(self, scene, mi, builder=SCENE_BUILDER, traversal=SCENE_TRAVERSAL, robust=False, leaf_size=None,
                  pieces: ScenePieces | None = None):
         super().__init__(scene, mi, pieces)
         from ..core import BBH, traversal_id
@@ -257,7 +258,7 @@ def _world_triangles(meshes):
             np.concatenate(tri_local))
 
 
-def make_accel(scene, mi, accel="bbh", builder="median", traversal="dirheur", robust=False):
+def make_accel(scene, mi, accel="bbh", builder=SCENE_BUILDER, traversal=SCENE_TRAVERSAL, robust=False):
     """The accel an integrator asked for; ValueError for unknown names."""
     pieces = scene_pieces(scene)
     if accel == "bbh":

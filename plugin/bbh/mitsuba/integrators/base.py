@@ -19,11 +19,11 @@ def mis_weight(dr, pdf_a, pdf_b):
 
 
 def read_common_params(props) -> dict:
-    from ...core import BUILDERS, TRAVERSALS
+    from ...core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 
     accel = props.get("accel", "bbh")
-    traversal = props.get("traversal", "dirheur")
-    builder = props.get("builder", "median")
+    traversal = props.get("traversal", SCENE_TRAVERSAL)
+    builder = props.get("builder", SCENE_BUILDER)
     robust = bool(props.get("robust", False))
     if accel not in ACCELS:
         raise ValueError(f"integrator parameter accel='{accel}': expected one of {', '.join(ACCELS)}")

@@ -4,6 +4,7 @@ with every ray traced by the chosen accel between Dr.Jit evaluations."""
 from __future__ import annotations
 
 from .base import mis_weight
+from .wavefront import Wavefront
 
 
 def define(mi, Base):
@@ -32,7 +33,8 @@ def define(mi, Base):
             prev_it = dr.zeros(mi.Interaction3f)
             prev_pdf = mi.Float(1.0)
             prev_delta = mi.Bool(True)
-            shadow = ()  # (shadow ray with maxt masked, its pending contribution)
+            shadow = ()      # (shadow ray with maxt masked, its pending contribution)
+            wavefront = Wavefront(mi, dr)
             depth = 0
             while True:
                 ray = self.masked(ray, active)
@@ -44,6 +46,14 @@ def define(mi, Base):
                     shadow = ()
                 if depth >= self.max_depth or not dr.any(active):
                     break
+                if wavefront.worth_compacting(active):
+                    # Terminated paths leave the wavefront: their radiance goes to the full-size
+                    # image arrays, the live ones are gathered densely.
+                    state = wavefront.compact(active, L, valid_ray,
+                                              [ray, beta, eta, prev_it, prev_pdf, prev_delta])
+                    ray, beta, eta, prev_it, prev_pdf, prev_delta = state
+                    L, valid_ray, active = mi.Spectrum(0.0), mi.Bool(False), mi.Bool(True)
+                    ray = self.masked(ray, active)
                 si = accel.ray_intersect(ray, True)
 
                 # Emission at the vertex found (MIS against the emitter sample of the last bounce).
@@ -53,23 +63,23 @@ def define(mi, Base):
                     emitted = ds.emitter.eval(si, active & (prev_pdf > 0))
                     L = dr.select(active, dr.fma(beta, emitted * mis_weight(dr, prev_pdf, em_pdf), L), L)
 
-                active_next = active & si.is_valid() & (depth + 1 < self.max_depth)
                 if depth + 1 >= self.max_depth:
-                    ray = self.masked(ray, mi.Bool(False))
                     active = mi.Bool(False)
                     depth += 1
                     continue
+                active_next = active & si.is_valid()
                 bsdf = si.bsdf(ray)
+                # This bounce's random numbers, in the order Mitsuba's path draws them.
+                s_em, s1, s2, s_rr = wavefront.samples(sampler, nee)
 
                 # Emitter sampling: the shadow ray is traced after the next evaluation.
                 wo = mi.Vector3f(0.0)
                 if nee:
                     active_em = active_next & mi.has_flag(bsdf.flags(), mi.BSDFFlags.Smooth)
-                    ds_em, em_weight = scene.sample_emitter_direction(si, sampler.next_2d(), False, active_em)
+                    ds_em, em_weight = scene.sample_emitter_direction(si, s_em, False, active_em)
                     active_em &= ds_em.pdf != 0.0
                     wo = si.to_local(ds_em.d)
 
-                s1, s2 = sampler.next_1d(), sampler.next_2d()
                 bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(ctx, si, wo, s1, s2, active_next)
 
                 if nee:
@@ -90,13 +100,12 @@ def define(mi, Base):
                 # Russian roulette, as in Mitsuba's path.
                 beta_max = dr.max(mi.unpolarized_spectrum(beta))
                 rr_prob = dr.minimum(beta_max * dr.square(eta), 0.95)
-                rr_active = depth >= self.rr_depth
-                rr_continue = sampler.next_1d() < rr_prob
-                if rr_active:
+                if depth >= self.rr_depth:
                     beta = beta * dr.rcp(rr_prob)
-                    active = active_next & rr_continue & (beta_max != 0.0)
+                    active = active_next & (s_rr < rr_prob) & (beta_max != 0.0)
                 else:
                     active = active_next & (beta_max != 0.0)
+            L, valid_ray = wavefront.finish(L, valid_ray)
             return L, valid_ray, []
 
     return BBHPathIntegrator

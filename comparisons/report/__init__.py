@@ -1,0 +1,66 @@
+"""The comparison report: runs the experiments of `comparisons/` and writes DIR/results.json,
+DIR/index.html (self-contained), DIR/README.md and DIR/figures/*.png.
+
+results.json = {"meta": header, "sizes": ..., "summary": table, "sections": [section, ...],
+"unavailable": [...]}
+where each section is {"id", "title", "status" (ok | partial | unavailable), "blocks", "data"}
+(see model.py). A section whose producer is missing says so ("not available: <reason>") and
+never shows made-up figures.
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import bbh  # noqa: F401  (first: it points Dr.Jit at a working libLLVM before anything imports drjit)
+
+from . import machine
+from .context import FIGURE_DIR, Context
+from .model import jsonable
+from .render import render_html, render_markdown
+from .sections import SECTION_IDS, SECTIONS
+from .settings import FULL, QUICK
+from .summary import summary_table
+
+
+def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: int = 0, progress: bool = True,
+                 argv: list[str] | None = None) -> dict:
+    """Runs the chosen sections (all by default) and writes the report into `out`; returns results."""
+    chosen = list(sections) if sections else list(SECTION_IDS)
+    unknown = [s for s in chosen if s not in SECTION_IDS]
+    if unknown:
+        raise ValueError(f"unknown section(s) {', '.join(unknown)} (expected some of {', '.join(SECTION_IDS)})")
+    if gpu_json is not None:
+        from .gpu import load_gpu_rows
+
+        gpu_json = Path(gpu_json)
+        if not gpu_json.is_file():
+            raise FileNotFoundError(f"GPU check JSON not found: {gpu_json}")
+        load_gpu_rows(gpu_json)  # a malformed file is an error now, not after the long runs
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    for stale in (out / FIGURE_DIR).glob("*.png"):  # figures of an earlier run (the folder is the report's own)
+        stale.unlink()
+    mode = "quick" if quick else "full"
+    ctx = Context(out=out, sizes=QUICK if quick else FULL, mode=mode, seed=int(seed), progress=progress,
+                  gpu_json=gpu_json)
+    meta = machine.header(argv)
+    meta["mode"] = mode
+    from tqdm import tqdm
+
+    done = []
+    mods = [s for s in SECTIONS if s.ID in chosen]
+    with tqdm(total=len(mods), desc="report", unit="section", disable=not progress) as bar:
+        for mod in mods:
+            bar.set_postfix_str(mod.ID)
+            done.append(mod.run(ctx))
+            bar.update(1)
+    results = jsonable({
+        "meta": meta, "sizes": ctx.sizes.to_dict(), "seed": ctx.seed,
+        "summary": summary_table(done), "sections": done,
+        "unavailable": [{"section": s["id"], "reason": b["text"]} for s in done for b in s["blocks"]
+                        if b["type"] == "unavailable"]})
+    (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False))
+    (out / "index.html").write_text(render_html(results, out))
+    (out / "README.md").write_text(render_markdown(results))
+    return results

@@ -1,0 +1,87 @@
+"""`bbh render`: renders a Mitsuba XML scene through the BBH integrators."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from .output import emit_json, format_table
+
+INTEGRATOR_CHOICES = ["bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost", "path", "direct", "depth"]
+
+
+def parse_defines(items) -> dict:
+    out = {}
+    for item in items or []:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise ValueError(f"-D expects name=value, got '{item}'")
+        out[name] = value
+    return out
+
+
+def add_common_render_args(p) -> None:
+    p.add_argument("scene", type=Path, help="Mitsuba XML scene file")
+    p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the scene's)")
+    p.add_argument("--res", type=int, default=None, help="image width and height (sets the scene's $res)")
+    p.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (llvm_* or cuda_*; not scalar_*)")
+    p.add_argument("--traversal", default=SCENE_TRAVERSAL, choices=list(TRAVERSALS), help="BBH traversal")
+    p.add_argument("--builder", default=SCENE_BUILDER, choices=list(BUILDERS), help="BBH builder")
+    p.add_argument("--robust", action="store_true", help="watertight triangle test, conservative boxes")
+    p.add_argument("--seed", type=int, default=0, help="sampler seed")
+    p.add_argument("-D", dest="defines", action="append", metavar="NAME=VALUE",
+                   help="set a scene parameter ($NAME in the XML); repeatable")
+    p.add_argument("--json", action="store_true", help="machine-readable output")
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "render", help="render a Mitsuba XML scene through the BBH",
+        description="Loads a Mitsuba 3 XML scene and renders it with the scene's integrator replaced by its "
+                    "bbh_ twin (path -> bbh_path, direct -> bbh_direct, depth -> bbh_depth, aov -> bbh_aov), "
+                    "every ray traced by the BBH (or by Mitsuba's own accel with --accel mitsuba). Writes an "
+                    "EXR (all channels) and a tonemapped sRGB PNG beside it; prints the render time, the rays "
+                    "traced and which parts of the plugin the scene used or left out.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    add_common_render_args(p)
+    p.add_argument("-o", "--output", type=Path, default=None,
+                   help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
+    p.add_argument("--accel", default="bbh", choices=["bbh", "mitsuba"], help="who traces the rays")
+    p.add_argument("--integrator", default=None, choices=INTEGRATOR_CHOICES,
+                   help="integrator to use instead of the scene's twin (path/direct/depth: Mitsuba's native)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from tqdm import tqdm
+
+    from ..mitsuba.render import render_file, write_outputs
+
+    defines = parse_defines(args.defines)
+    out = args.output or Path("out") / (args.scene.stem + ".exr")
+    with tqdm(total=2, desc=f"render {args.scene.name}", unit="step", disable=args.json) as bar:
+        bar.set_postfix_str("loading and rendering")
+        result = render_file(args.scene, integrator=args.integrator, spp=args.spp, res=args.res,
+                             variant=args.variant, accel=args.accel, traversal=args.traversal,
+                             builder=args.builder, robust=args.robust, seed=args.seed, defines=defines)
+        bar.update(1)
+        bar.set_postfix_str("writing")
+        exr, png = write_outputs(result, out)
+        bar.update(1)
+    if args.json:
+        emit_json(dict(result.to_dict(), exr=str(exr), png=str(png)))
+        return 0
+    h, w, c = result.image.shape
+    print(f"{args.scene}: {result.integrator} ({result.variant}), {w}x{h}, channels {', '.join(result.channels)}")
+    rays = f"{result.rays:,}" if result.rays is not None else "n/a (Mitsuba native)"
+    t = result.timings
+    rows = [["render time", f"{result.seconds:.3f} s"], ["rays traced", rays]]
+    if t:
+        rows += [["  closest-hit rays", f"{t['closest_rays']:,}"], ["  shadow rays (any-hit)", f"{t['shadow_rays']:,}"],
+                 ["  tracing", f"{t['trace_seconds']:.3f} s"], ["  Dr.Jit kernels (shading)", f"{t['eval_seconds']:.3f} s"],
+                 ["  hits to Mitsuba (glue)", f"{t['convert_seconds']:.3f} s"]]
+    print(format_table(["", "value"], rows))
+    print()
+    print(format_table(["part", "used / left out"], [[k, v] for k, v in result.parts.items()]))
+    print(f"\nwrote {exr} and {png}")
+    return 0

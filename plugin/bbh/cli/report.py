@@ -1,0 +1,74 @@
+"""`bbh report`: run the comparison experiments and write the report (HTML, Markdown, JSON, PNG)."""
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+
+from .output import emit_json, format_table
+
+SECTION_HELP = "article, throughput, error, cost, diffs, stability"
+
+
+def register(sub) -> None:
+    p = sub.add_parser(
+        "report", help="the comparison report (HTML, Markdown, results.json, figures)",
+        description="Runs the comparison experiments and writes DIR/index.html (self-contained, figures "
+                    "inlined), DIR/README.md, DIR/results.json and DIR/figures/*.png. Sections: 1 the "
+                    "article's tables, 2 throughput against Mitsuba/Embree/embreex (and Warp, GPU rows), "
+                    "3 error against run time (hit accuracy, image convergence), 4 cost heatmaps, 5 hit "
+                    "and image diffs of every scene, 6 stability. Sections whose producer is missing say "
+                    "so. The full run takes about 15-20 minutes on 2 cores; --quick a few minutes.")
+    p.add_argument("--quick", action="store_true", help="small sizes (tests, CI): a few minutes on 2 cores")
+    p.add_argument("--out", default="report", help="output folder (default: report)")
+    p.add_argument("--sections", default=None, help=f"comma-separated subset of: {SECTION_HELP} (default: all)")
+    p.add_argument("--gpu-json", default=None,
+                   help="GPU check JSON (scripts/gpu_check.sh --out DIR writes one) whose rows join the "
+                        "throughput section, marked with their device (default: report/gpu/gpu_check.json "
+                        "when it exists)")
+    p.add_argument("--seed", type=int, default=0, help="offset to every experiment's seed (default: 0)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    p.add_argument("--json", action="store_true", help="print a machine-readable summary of what was written")
+    p.set_defaults(func=run)
+
+
+@contextlib.contextmanager
+def _stdout_to_stderr(active: bool):
+    """With --json, stdout carries only the JSON: Mitsuba's C++ logger and anything else that
+    prints during the run go to stderr (at the file-descriptor level, which C++ writes bypass)."""
+    if not active:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    os.dup2(2, 1)
+    try:
+        yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+def run(args) -> int:
+    from comparisons.report import build_report
+
+    sections = [s.strip() for s in args.sections.split(",") if s.strip()] if args.sections else None
+    argv = ["report"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "report" else None
+    with _stdout_to_stderr(args.json):
+        results = build_report(args.out, quick=args.quick, sections=sections, gpu_json=args.gpu_json,
+                               seed=args.seed, progress=not args.no_progress, argv=argv)
+    summary = {"out": args.out, "files": ["index.html", "README.md", "results.json"],
+               "figures": [b["file"] for s in results["sections"] for b in s["blocks"] if b["type"] == "figure"],
+               "sections": [{"id": s["id"], "title": s["title"], "status": s["status"]} for s in results["sections"]],
+               "unavailable": results["unavailable"]}
+    if args.json:
+        emit_json(summary)
+        return 0
+    print(format_table(["section", "status", "tables", "figures"],
+                       [[s["title"], s["status"], sum(b["type"] == "table" for b in s["blocks"]),
+                         sum(b["type"] == "figure" for b in s["blocks"])] for s in results["sections"]],
+                       f"report written to {args.out}/ (index.html, README.md, results.json, figures/)"))
+    for u in results["unavailable"]:
+        print(f"  [{u['section']}] {u['reason']}")
+    return 0

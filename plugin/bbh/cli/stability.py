@@ -1,0 +1,49 @@
+"""`bbh stability`: the numerical stability suite (stiff and extreme cases) against the float64 reference."""
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .output import emit_json
+
+
+def register(sub) -> None:
+    from ..stability import ALL_TRACERS, CASES, DEFAULT_RAYS
+
+    case_help = "; ".join(f"{name}: {c.title.split(' ', 1)[1]}" for name, c in CASES.items())
+    p = sub.add_parser(
+        "stability", help="numerical stability cases against the float64 reference",
+        description="Runs stiff and extreme ray-tracing cases (rays at shared edges and vertices, the quad "
+                    "diagonal of Mitsuba's test10, grazing rays, axis-aligned rays, far and tiny/huge meshes, "
+                    "degenerate triangles, deep trees, secondary rays, NaN/inf input) through ours (fast and "
+                    "robust), Mitsuba llvm (Embree fast and robust) and embreex (default flags and robust=False). "
+                    "Each case counts leaks (rays that must hit but miss), false hits, relative t error against "
+                    "the float64 brute-force reference, and passes or fails its stated criterion. "
+                    f"Cases: {case_help}.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p.add_argument("--rays", type=int, default=DEFAULT_RAYS, help="rays per case (split over its parts)")
+    p.add_argument("--case", action="append", choices=list(CASES), default=None,
+                   help="run only this case (repeatable; default: all)")
+    p.add_argument("--tracers", default=None,
+                   help=f"comma-separated tracers (default: all of {','.join(ALL_TRACERS)})")
+    p.add_argument("--seed", type=int, default=6, help="ray generator seed")
+    p.add_argument("--markdown", action="store_true", help="print the table as Markdown (for README.md)")
+    p.add_argument("--json", action="store_true", help="machine-readable output (what run_suite returns)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..stability import format_human, format_markdown, run_suite
+
+    tracers = args.tracers.split(",") if args.tracers else None
+    # The bar goes to stderr: with --json it shows only on a terminal, stdout stays pure JSON.
+    results = run_suite(rays_per_case=args.rays, cases=args.case, progress=not args.json or sys.stderr.isatty(),
+                        tracers=tracers,
+                        seed=args.seed)
+    if args.json:
+        emit_json(results)
+    elif args.markdown:
+        print(format_markdown(results))
+    else:
+        print(format_human(results))
+    return 0

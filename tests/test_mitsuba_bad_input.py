@@ -1,0 +1,80 @@
+"""Bad scenes and settings give clear errors naming the file, shape or plugin."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+import bbh.mitsuba  # noqa: F401
+import mitsuba as mi
+
+from bbh.cli import main
+from bbh.mitsuba.render import render_file
+
+SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+SENSOR = """<sensor type="perspective"><transform name="to_world"><lookat origin="0,0,5" target="0,0,0" up="0,1,0"/>
+</transform><film type="hdrfilm"><integer name="width" value="8"/><integer name="height" value="8"/></film></sensor>"""
+
+
+def write(tmp_path, body: str, name="scene.xml") -> Path:
+    p = tmp_path / name
+    p.write_text(f'<scene version="3.0.0">{SENSOR}{body}</scene>')
+    return p
+
+
+def test_missing_mesh_file_names_it(tmp_path):
+    p = write(tmp_path, '<shape type="ply" id="rabbit"><string name="filename" value="meshes/nope.ply"/></shape>')
+    with pytest.raises(FileNotFoundError, match="rabbit.*nope.ply"):
+        render_file(p, spp=1)
+
+
+def test_xml_error_names_the_file(tmp_path):
+    p = tmp_path / "broken.xml"
+    p.write_text('<scene version="3.0.0"><shape type="sphere">')
+    with pytest.raises(ValueError, match="broken.xml.*XML error"):
+        render_file(p, spp=1)
+
+
+def test_scalar_variant_refused():
+    with pytest.raises(ValueError, match="scalar"):
+        render_file(SCENES_DIR / "icosahedron.xml", variant="scalar_rgb", spp=1)
+
+
+def test_instances_refused_naming_the_shape(tmp_path):
+    p = write(tmp_path, '<shape type="shapegroup" id="grp"><shape type="sphere"/></shape>'
+                        '<shape type="instance" id="inst"><ref id="grp"/></shape>')
+    with pytest.raises(ValueError, match="Instance 'inst'.*instancing"):
+        render_file(p, spp=1)
+
+
+def test_media_refused_naming_the_shape(tmp_path):
+    p = write(tmp_path, '<shape type="sphere" id="fog"><medium type="homogeneous" name="interior"/></shape>')
+    with pytest.raises(ValueError, match="fog.*media"):
+        render_file(p, spp=1)
+
+
+def test_mitsuba_errors_pass_through(tmp_path):
+    p = write(tmp_path, '<shape type="no_such_shape"/>')
+    with pytest.raises(RuntimeError, match="no_such_shape"):
+        render_file(p, spp=1)
+
+
+def test_unknown_names_refused():
+    with pytest.raises(ValueError, match="traversal"):
+        render_file(SCENES_DIR / "icosahedron.xml", traversal="sideways", spp=1, res=8)
+    with pytest.raises(ValueError, match="accel"):
+        render_file(SCENES_DIR / "icosahedron.xml", accel="optix", spp=1, res=8)
+
+
+def test_cli_reports_errors_with_exit_code(tmp_path, capsys):
+    assert main(["render", str(tmp_path / "absent.xml")]) == 2
+    assert "absent.xml" in capsys.readouterr().err
+
+
+def test_cli_render_writes_exr_and_png(tmp_path, capsys):
+    out = tmp_path / "ico.exr"
+    assert main(["render", str(SCENES_DIR / "icosahedron.xml"), "--res", "16", "--spp", "2", "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert out.is_file() and out.with_suffix(".png").is_file()
+    assert "rays traced" in text and "mesh BBH" in text and "shadow rays" in text
+    assert mi.Bitmap(str(out)).channel_count() == 3
