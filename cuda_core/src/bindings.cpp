@@ -96,6 +96,15 @@ T* checked_out(Out1<T>& a, int64_t n, const char* name) {
     return a.data();
 }
 
+bbh::HitBatch hit_outputs(Out1<float>& t, Out1<float>& u, Out1<float>& v, Out1<int32_t>& prim, int64_t n) {
+    bbh::HitBatch out;
+    out.t = checked_out(t, n, "t");
+    out.u = checked_out(u, n, "u");
+    out.v = checked_out(v, n, "v");
+    out.prim = checked_out(prim, n, "prim");
+    return out;
+}
+
 nb::dict totals_dict(const bbh::CounterTotals& t) {
     nb::dict d;
     d["rays"] = t.rays; d["hits"] = t.hits; d["box_tests"] = t.box_tests; d["tri_tests"] = t.tri_tests;
@@ -182,11 +191,7 @@ NB_MODULE(_core, m) {
              std::optional<Out1<uint32_t>> tri_tests, int traversal, bool any_hit, bool robust, bool counters,
              int threads) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
-              bbh::HitBatch out;
-              out.t = checked_out(t, rays.count, "t");
-              out.u = checked_out(u, rays.count, "u");
-              out.v = checked_out(v, rays.count, "v");
-              out.prim = checked_out(prim, rays.count, "prim");
+              bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
               if (box_tests) out.box_tests = checked_out(*box_tests, rays.count, "box_tests");
               if (tri_tests) out.tri_tests = checked_out(*tri_tests, rays.count, "tri_tests");
               const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
@@ -241,11 +246,7 @@ NB_MODULE(_core, m) {
              std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
              Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, bool robust, bool any_hit, int threads) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
-              bbh::HitBatch out;
-              out.t = checked_out(t, rays.count, "t");
-              out.u = checked_out(u, rays.count, "u");
-              out.v = checked_out(v, rays.count, "v");
-              out.prim = checked_out(prim, rays.count, "prim");
+              const bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
               const auto soup = triangle_soup(vertices, faces);
               nb::gil_scoped_release release;
               bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), rays, out, robust, any_hit, threads);
