@@ -58,7 +58,7 @@ def peers_available(include_warp: bool = False) -> dict:
 
 def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | None = None,
                seed: int = DEFAULT_SEED, peers=("mitsuba-llvm", "embreex"), progress=None) -> list[ThroughputRow]:
-    """configs: iterable of (builder, leaf_size or None, traversal).
+    """configs: iterable of (builder, leaf_size or None, traversal[, robust]).
 
     The repeats are interleaved (every tracer once per round) so that load from other
     processes on a shared machine falls on all tracers alike; each row quotes its median."""
@@ -81,11 +81,16 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
         runners.append((name, "", peer.build_seconds, None, run, hits))
         if progress is not None:
             progress.update(1)
-    for builder, leaf_size, traversal in configs:
-        bvh = bbh.BBH(v, f, builder=builder, leaf_size=leaf_size)
-        hits = bvh.trace(o, d, traversal=traversal, threads=threads)  # also builds lazy layouts
-        run = (lambda b, t: lambda: b.trace(o, d, traversal=t, threads=threads))(bvh, traversal)
-        runners.append(("bbh", f"{builder}/{traversal}", bvh.build_seconds, bvh.memory_bytes, run, hits))
+    trees = {}
+    for builder, leaf_size, traversal, *rest in configs:
+        robust = bool(rest and rest[0])
+        if (builder, leaf_size) not in trees:
+            trees[builder, leaf_size] = bbh.BBH(v, f, builder=builder, leaf_size=leaf_size)
+        bvh = trees[builder, leaf_size]
+        hits = bvh.trace(o, d, traversal=traversal, robust=robust, threads=threads)  # builds lazy layouts
+        run = (lambda b, t, r: lambda: b.trace(o, d, traversal=t, robust=r, threads=threads))(bvh, traversal, robust)
+        runners.append(("bbh", f"{builder}/{traversal}" + ("/robust" if robust else ""), bvh.build_seconds,
+                        bvh.memory_bytes, run, hits))
         if progress is not None:
             progress.update(1)
     times = [[] for _ in runners]

@@ -31,9 +31,12 @@ def register(sub) -> None:
     p.add_argument("--rays", type=int, default=DEFAULT_RAYS, help="rays per cell")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="ray generator seed")
     p.add_argument("--threads", type=int, default=0, help="CPU threads (0: all)")
-    p.add_argument("--robust", action="store_true", help="watertight triangle test, conservative boxes")
+    p.add_argument("--robust", action="store_true",
+                   help="watertight triangle test, conservative boxes (with --throughput: robust rows "
+                        "beside the fast ones)")
     p.add_argument("--table", action="store_true", help="print the article's two tables (all meshes)")
     p.add_argument("--throughput", action="store_true", help="Mrays/s against Mitsuba llvm and embreex")
+    p.add_argument("--meshes", default=None, help="comma-separated meshes for --throughput (default: all three)")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats for --throughput (median)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)
@@ -121,11 +124,17 @@ def run_throughput(args) -> int:
     from comparisons.throughput import ratio_to, throughput
 
     builders = _builders(args)
-    configs = [(b, args.leaf_size, t) for b in builders for t in TRAVERSALS]
+    # --robust adds a watertight row beside every fast one (its cost, measured side by side)
+    configs = [(b, args.leaf_size, t, r) for b in builders for t in TRAVERSALS
+               for r in ((False, True) if args.robust else (False,))]
+    meshes = args.meshes.split(",") if args.meshes else list(ARTICLE_MESHES)
+    for m in meshes:
+        if m not in ARTICLE_MESHES:
+            raise ValueError(f"unknown mesh '{m}' (expected one of {', '.join(ARTICLE_MESHES)})")
     rows = []
-    with tqdm(total=len(ARTICLE_MESHES) * (len(configs) + 2), desc="throughput", unit="run",
+    with tqdm(total=len(meshes) * (len(configs) + 2), desc="throughput", unit="run",
               disable=args.json) as bar:
-        for mesh in ARTICLE_MESHES:
+        for mesh in meshes:
             rows += throughput(mesh, configs, args.rays, args.repeats, args.threads or None, args.seed,
                                progress=bar)
     ratios = ratio_to(rows)
