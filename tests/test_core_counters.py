@@ -44,8 +44,10 @@ def test_bench_rays_are_the_rays_article_rays_returns():
 
 @pytest.mark.parametrize("builder", bbh.BUILDERS)
 def test_each_tweak_lowers_both_counts(mesh_name, builder):
+    # One triangle per leaf, as in the article: the SAH default (leaves of up to 8) leaves the
+    # icosahedron a two-level tree in which there is nothing for the heuristic to reorder.
     v, f = mesh_arrays(mesh_name)
-    bvh = bbh.BBH(v, f, builder=builder)
+    bvh = bbh.BBH(v, f, builder=builder, leaf_size=1)
     rows = {t: run_article_bench(bvh, mesh_name, t, 100_000, production=False) for t in ("baseline", "cutoff", "dirheur")}
     assert rows["baseline"].box_per_ray > rows["cutoff"].box_per_ray > rows["dirheur"].box_per_ray
     assert rows["baseline"].tri_per_ray > rows["cutoff"].tri_per_ray > rows["dirheur"].tri_per_ray

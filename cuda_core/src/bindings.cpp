@@ -51,6 +51,7 @@ struct Tree {
         v.wide_nodes = wide.nodes.data();
         v.wide_node_count = uint32_t(wide.nodes.size());
         v.wide_blocks = wide.blocks.data();
+        v.wide_block_count = uint32_t(wide.blocks.size());
         return v;
     }
 

@@ -12,7 +12,7 @@ struct BuildParams {
                                      // sah: largest leaf the cost model may choose
     uint32_t max_depth = kMaxDepth;  // levels; a leaf is forced at the last one
     uint32_t sah_bins = 16;
-    float sah_traversal_cost = 1.0f;  // cost of one box test relative to one triangle test
+    float sah_traversal_cost = 4.0f;  // cost of one node visit relative to one triangle test
 };
 
 struct BuiltTree {

@@ -19,21 +19,6 @@ std::string error_text(const char* what, cudaError_t err) {
 
 size_t align_up(size_t x) { return (x + 255) & ~size_t(255); }
 
-// The view does not carry the number of triangle blocks of the wide layout: it is one past
-// the last block any wide leaf slot refers to.
-size_t wide_block_count(const BBHView& v) {
-    size_t count = 0;
-    for (uint32_t i = 0; i < v.wide_node_count; ++i)
-        for (int k = 0; k < kWideWidth; ++k) {
-            const WideNode& n = v.wide_nodes[i];
-            if (n.leaf_tris[k] > 0 && n.child[k] >= 0) {
-                const size_t end = size_t(n.child[k]) + (n.leaf_tris[k] + kWideWidth - 1) / kWideWidth;
-                if (end > count) count = end;
-            }
-        }
-    return count;
-}
-
 }  // namespace
 
 bool compiled() { return true; }
@@ -110,7 +95,7 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
         {host.verts, size_t(host.tri_count) * 3 * sizeof(Vec3), 0},
         {host.prim_ids, size_t(host.tri_count) * sizeof(int32_t), 0},
         {host.wide_nodes, host.wide_nodes ? size_t(host.wide_node_count) * sizeof(WideNode) : 0, 0},
-        {host.wide_blocks, host.wide_blocks ? wide_block_count(host) * sizeof(TriBlock) : 0, 0},
+        {host.wide_blocks, host.wide_blocks ? size_t(host.wide_block_count) * sizeof(TriBlock) : 0, 0},
     };
     size_t total = 0;
     for (Part& p : parts) {

@@ -11,8 +11,11 @@ from .validation import as_mesh_arrays
 
 TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4}
 BUILDERS = ("median", "sah")
-# median 1: the article's baseline counts (bench --table); sah 4: its cost model picks leaves up to 4.
-DEFAULT_LEAF_SIZE = {"median": 1, "sah": 4}
+# median 1: the article's baseline counts (bench --table). sah: leaves of up to 8 and a node
+# visit priced at 4 triangle tests, because the wide traversal tests four triangles in one SIMD
+# step; the fastest of leaf sizes 2-16 x costs 0.5-8 on all three meshes (README, issue 7).
+DEFAULT_LEAF_SIZE = {"median": 1, "sah": 8}
+DEFAULT_SAH_TRAVERSAL_COST = 4.0
 # What scenes (the Mitsuba plugin, its CLI and experiments) use unless told otherwise: the
 # fastest configuration measured by `bbh bench --throughput`, not the article's.
 SCENE_BUILDER = "sah"
@@ -143,7 +146,8 @@ class BBH:
     """
 
     def __init__(self, vertices, faces, builder: str = "median", leaf_size: int | None = None,
-                 max_depth: int = _core.max_depth, sah_bins: int = 16, sah_traversal_cost: float = 1.0):
+                 max_depth: int = _core.max_depth, sah_bins: int = 16,
+                 sah_traversal_cost: float = DEFAULT_SAH_TRAVERSAL_COST):
         if builder not in BUILDERS:
             raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
         if leaf_size is None:

@@ -30,6 +30,7 @@ struct BBHView {
     const WideNode* wide_nodes = nullptr;
     uint32_t wide_node_count = 0;
     const TriBlock* wide_blocks = nullptr;
+    uint32_t wide_block_count = 0;
 };
 
 }  // namespace bbh
