@@ -57,7 +57,8 @@ def peers_available(include_warp: bool = False) -> dict:
 
 
 def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | None = None,
-               seed: int = DEFAULT_SEED, peers=("mitsuba-llvm", "embreex"), progress=None) -> list[ThroughputRow]:
+               seed: int = DEFAULT_SEED, peers=("mitsuba-llvm", "embreex"), progress=None,
+               sah_traversal_cost: float | None = None) -> list[ThroughputRow]:
     """configs: iterable of (builder, leaf_size or None, traversal[, robust]).
 
     The repeats are interleaved (every tracer once per round) so that load from other
@@ -85,7 +86,8 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
     for builder, leaf_size, traversal, *rest in configs:
         robust = bool(rest and rest[0])
         if (builder, leaf_size) not in trees:
-            trees[builder, leaf_size] = bbh.BBH(v, f, builder=builder, leaf_size=leaf_size)
+            extra = {} if sah_traversal_cost is None else {"sah_traversal_cost": sah_traversal_cost}
+            trees[builder, leaf_size] = bbh.BBH(v, f, builder=builder, leaf_size=leaf_size, **extra)
         bvh = trees[builder, leaf_size]
         hits = bvh.trace(o, d, traversal=traversal, robust=robust, threads=threads)  # builds lazy layouts
         run = (lambda b, t, r: lambda: b.trace(o, d, traversal=t, robust=r, threads=threads))(bvh, traversal, robust)

@@ -229,7 +229,14 @@ BBH_HD void traverse_wide(const WideView& w, const Ray& ray, const typename Isec
                 for (int k = 0; k < kWideWidth; ++k) if (n.child[k] >= 0) counter.record_box_test();
             if (mask != 0) {
                 int nearest = lowest_bit(mask);
-                if (mask & (mask - 1)) {  // more than one child hit
+                if (AnyHit) {
+                    // Any hit ends the query, so the order is free: no sorting, slot order.
+                    for (uint32_t m = mask & (mask - 1); m; m &= m - 1) {
+                        const int k = lowest_bit(m);
+                        stack_child[sp] = n.child[k]; stack_tris[sp] = n.leaf_tris[k]; stack_t[sp] = dist[k];
+                        ++sp;
+                    }
+                } else if (mask & (mask - 1)) {  // more than one child hit
                     // Sort the hit children (2..4) by entry distance, push all but the nearest.
                     int order[kWideWidth];
                     int hits = 0;

@@ -28,6 +28,8 @@ def register(sub) -> None:
     p.add_argument("--builders", default=None,
                    help="comma-separated builders for --table/--throughput (default: --builder)")
     p.add_argument("--leaf-size", type=int, default=None, help="leaf size (default: the builder's)")
+    p.add_argument("--sah-cost", type=float, default=None,
+                   help="SAH cost of a node visit in triangle tests (default: the builder's, 4)")
     p.add_argument("--rays", type=int, default=DEFAULT_RAYS, help="rays per cell")
     p.add_argument("--seed", type=int, default=DEFAULT_SEED, help="ray generator seed")
     p.add_argument("--threads", type=int, default=0, help="CPU threads (0: all)")
@@ -136,7 +138,7 @@ def run_throughput(args) -> int:
               disable=args.json) as bar:
         for mesh in meshes:
             rows += throughput(mesh, configs, args.rays, args.repeats, args.threads or None, args.seed,
-                               progress=bar)
+                               progress=bar, sah_traversal_cost=args.sah_cost)
     ratios = ratio_to(rows)
     if args.json:
         emit_json({"rays": args.rays, "repeats": args.repeats,
