@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import functools
-import os
 
 import numpy as np
 import pytest
@@ -11,14 +10,9 @@ import bbh
 
 MESHES = ("bunny", "suzanne", "ico")
 
-# The bunny's brute-force reference costs 69k triangle tests a ray: CI checks a subset,
-# BBH_FULL_TESTS=1 checks the issue's full 100k article + 10k random rays.
-FULL = os.environ.get("BBH_FULL_TESTS") == "1"
-
-
 def ray_counts(mesh: str) -> tuple[int, int]:
-    if mesh == "bunny" and not FULL:
-        return 10_000, 2_000
+    """The issue's check: 100k article rays plus 10k random rays on every mesh (the bunny's
+    brute-force reference takes about 40 s of the suite on 2 cores; it is computed once)."""
     return 100_000, 10_000
 
 

@@ -3,6 +3,7 @@ from ._llvm import configure_llvm
 
 configure_llvm()  # before anything imports drjit
 
+from . import cuda  # noqa: E402  (bbh.cuda.available() without an extra import)
 from .core import BBH, Hits, TRAVERSALS, BUILDERS, brute_force  # noqa: E402
 from .meshes import load_mesh, icosahedron, named_mesh  # noqa: E402
 from .rays import article_rays  # noqa: E402
