@@ -42,7 +42,7 @@ struct alignas(64) SlotTotals {
 CounterTotals sum(const std::vector<SlotTotals>& slots) {
     CounterTotals s;
     for (const auto& x : slots) {
-        s.rays += x.t.rays; s.hits += x.t.hits; s.box_tests += x.t.box_tests; s.tri_tests += x.t.tri_tests;
+        s += x.t;
     }
     return s;
 }
@@ -74,8 +74,7 @@ CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch
                     if (out.tri_tests) out.tri_tests[i] = c.tri_tests;
                 }
             }
-            CounterTotals& s = slots[slot].t;
-            s.rays += local.rays; s.hits += local.hits; s.box_tests += local.box_tests; s.tri_tests += local.tri_tests;
+            slots[slot].t += local;
         });
     });
     return sum(slots);
@@ -98,8 +97,7 @@ ArticleBench bench_article_cpu(const BBHView& bvh, int64_t n, uint64_t seed, Vec
                 const Hit h = trace_one<decltype(T)::value, decltype(A)::value, Isect>(bvh, o, d, 0.0f, kInf, c);
                 add(local, c, h.found());
             }
-            CounterTotals& s = slots[slot].t;
-            s.rays += local.rays; s.hits += local.hits; s.box_tests += local.box_tests; s.tri_tests += local.tri_tests;
+            slots[slot].t += local;
         });
     });
     const auto stop = std::chrono::steady_clock::now();

@@ -136,6 +136,13 @@ def _scalar_or_array(x, n: int, name: str):
     return arr
 
 
+def _range_args(tmin, tmax, n: int) -> tuple:
+    """The core's (tmin array | None, tmax array | None, tmin scalar, tmax scalar) arguments."""
+    lo, hi = _scalar_or_array(tmin, n, "tmin"), _scalar_or_array(tmax, n, "tmax")
+    return (lo if isinstance(lo, np.ndarray) else None, hi if isinstance(hi, np.ndarray) else None,
+            lo if isinstance(lo, float) else 0.0, hi if isinstance(hi, float) else float("inf"))
+
+
 class BBH:
     """A bounding-box hierarchy over a triangle mesh, built on construction.
 
@@ -190,7 +197,6 @@ class BBH:
             return cuda.trace(self, origins, directions, tmin, tmax, traversal=traversal, counters=counters,
                               robust=robust, any_hit=any_hit)
         o, d, n = _ray_components(origins, directions)
-        tmin_v, tmax_v = _scalar_or_array(tmin, n, "tmin"), _scalar_or_array(tmax, n, "tmax")
         t = np.empty(n, np.float32)
         u = np.empty(n, np.float32)
         v = np.empty(n, np.float32)
@@ -199,10 +205,7 @@ class BBH:
         tri = np.zeros(n, np.uint32) if counters else None
         totals = _core.trace(
             self._tree, *o, *d,
-            tmin_v if isinstance(tmin_v, np.ndarray) else None,
-            tmax_v if isinstance(tmax_v, np.ndarray) else None,
-            tmin_v if isinstance(tmin_v, float) else 0.0,
-            tmax_v if isinstance(tmax_v, float) else float("inf"),
+            *_range_args(tmin, tmax, n),
             t, u, v, prim, box, tri, tid, bool(any_hit), bool(robust), bool(counters), _threads(threads))
         return Hits(t, prim, u, v, box, tri, totals)
 
@@ -225,11 +228,7 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     float32 inputs in double precision (watertight), the yardstick for error measurement."""
     vs, fs = as_mesh_arrays(vertices, faces)
     o, d, n = _ray_components(origins, directions)
-    tmin_v, tmax_v = _scalar_or_array(tmin, n, "tmin"), _scalar_or_array(tmax, n, "tmax")
-    args = (tmin_v if isinstance(tmin_v, np.ndarray) else None,
-            tmax_v if isinstance(tmax_v, np.ndarray) else None,
-            tmin_v if isinstance(tmin_v, float) else 0.0,
-            tmax_v if isinstance(tmax_v, float) else float("inf"))
+    args = _range_args(tmin, tmax, n)
     dtype = {"float32": np.float32, "float64": np.float64}.get(precision)
     if dtype is None:
         raise ValueError(f"precision must be 'float32' or 'float64', got '{precision}'")

@@ -35,6 +35,10 @@ struct HitBatch {
 // Totals a batch adds up; 64-bit so that ten million rays do not overflow.
 struct CounterTotals {
     uint64_t rays = 0, hits = 0, box_tests = 0, tri_tests = 0;
+    BBH_HD CounterTotals& operator+=(const CounterTotals& o) {
+        rays += o.rays; hits += o.hits; box_tests += o.box_tests; tri_tests += o.tri_tests;
+        return *this;
+    }
 };
 
 template <Traversal T, bool AnyHit, class Isect, class Counter>
