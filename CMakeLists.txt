@@ -16,21 +16,30 @@ execute_process(
   OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
 find_package(nanobind CONFIG REQUIRED)
 
-nanobind_add_module(_core NB_STATIC
-  cuda_core/src/bindings.cpp
+# The CPU core (builders, batch driver, the plain MeshAccel interface), shared by the Python
+# module and the Mitsuba shape plugin.
+add_library(bbh_cpu STATIC
   cuda_core/src/builder.cpp
   cuda_core/src/cpu_batch.cpp
+  cuda_core/src/mesh_accel.cpp
   cuda_core/src/wide_builder.cpp)
-target_include_directories(_core PRIVATE cuda_core/include cuda_core/src)
+target_include_directories(bbh_cpu PUBLIC cuda_core/include cuda_core/src)
+set_target_properties(bbh_cpu PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden)
 # No FMA contraction: the SIMD and scalar triangle tests must round alike, and the
 # watertight test relies on exactly antisymmetric edge functions.
+target_compile_options(bbh_cpu PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra -ffp-contract=off>)
+find_package(Threads REQUIRED)
+target_link_libraries(bbh_cpu PUBLIC Threads::Threads)
+
+nanobind_add_module(_core NB_STATIC cuda_core/src/bindings.cpp)
 target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra -ffp-contract=off>)
+target_link_libraries(_core PRIVATE bbh_cpu)
 if(BBH_SANITIZE)
-  target_compile_options(_core PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  foreach(t bbh_cpu _core)
+    target_compile_options(${t} PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
+  endforeach()
   target_link_options(_core PRIVATE -fsanitize=address,undefined)
 endif()
-find_package(Threads REQUIRED)
-target_link_libraries(_core PRIVATE Threads::Threads)
 
 # CUDA: kernels for sm_80 and sm_90 plus PTX (JIT-compiled on newer GPUs), linked into _core
 # with the CUDA runtime statically, so that `import bbh` works without a GPU or a driver.
@@ -68,3 +77,5 @@ else()
 endif()
 
 install(TARGETS _core LIBRARY DESTINATION bbh)
+
+include(plugin/mitsuba_cpp/plugin.cmake)

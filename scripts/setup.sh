@@ -5,6 +5,16 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
+# The bbh Mitsuba shape plugin compiles against the mitsuba wheel's headers, which include
+# tsl/robin_map.h; the wheel does not ship it and Debian's robin-map-dev has the same layout.
+if [ ! -f /usr/include/tsl/robin_map.h ]; then
+  if [ "$(id -u)" = 0 ]; then
+    apt-get update -qq > /dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq robin-map-dev > /dev/null
+  else
+    echo "error: tsl/robin_map.h is missing: run 'sudo apt-get install robin-map-dev' (Debian/Ubuntu) first" >&2
+    exit 1
+  fi
+fi
 if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
