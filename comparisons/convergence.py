@@ -72,7 +72,7 @@ def convergence(scene_path, spps, res: int, ref_spp: int, seed: int = 0, rendere
         raise ValueError(f"ref_spp ({ref_spp}) must exceed the largest swept spp ({spps[-1]})")
     renderers = renderers or RENDERERS
     scene = str(scene_path)
-    ref = render_file(scene, integrator="path", spp=ref_spp, res=res, seed=seed + REFERENCE_SEED_OFFSET)
+    ref = render_file(scene, integrator="path", accel="mitsuba", spp=ref_spp, res=res, seed=seed + REFERENCE_SEED_OFFSET)
     if progress is not None:
         progress.update(1)
     points = []

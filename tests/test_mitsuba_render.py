@@ -46,8 +46,8 @@ def test_accel_bbh_equals_accel_mitsuba(scene):
 def test_bbh_path_matches_native_path_sample_for_sample():
     """bbh_path draws Mitsuba path's random numbers in the same order: same seed, same image."""
     a = render_file(SCENES_DIR / "point_lights.xml", integrator="bbh_path", res=32, spp=4, seed=3)
-    b = render_file(SCENES_DIR / "point_lights.xml", integrator="path", res=32, spp=4, seed=3)
-    c = render_file(SCENES_DIR / "point_lights.xml", integrator="path", res=32, spp=4, seed=4)
+    b = render_file(SCENES_DIR / "point_lights.xml", integrator="path", accel="mitsuba", res=32, spp=4, seed=3)
+    c = render_file(SCENES_DIR / "point_lights.xml", integrator="path", accel="mitsuba", res=32, spp=4, seed=4)
     assert np.abs(a.image - b.image).max() < 1e-4
     assert np.abs(b.image - c.image).max() > 1e-2  # another seed is another image: the check can fail
 
@@ -64,7 +64,7 @@ def test_scene_integrator_maps_to_twin_and_parts_reported():
 
 def test_depth_matches_mitsuba_depth():
     a = render_file(SCENES_DIR / "bunny.xml", integrator="bbh_depth", res=32, spp=1)
-    b = render_file(SCENES_DIR / "bunny.xml", integrator="depth", res=32, spp=1)
+    b = render_file(SCENES_DIR / "bunny.xml", integrator="depth", accel="mitsuba", res=32, spp=1)
     assert np.abs(a.image - b.image).max() < 1e-4 * max(1.0, float(b.image.max()))
 
 

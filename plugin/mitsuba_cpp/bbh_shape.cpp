@@ -34,9 +34,6 @@ public:
 
     BBHShape(const Properties &props) : Base(props) {
         m_mesh = nested_or_loaded_mesh(props);
-        if (m_mesh->emitter())
-            Throw("bbh shape: declare the area emitter on the bbh shape, not on its nested mesh "
-                  "(an emitter attached to the nested mesh would never be sampled)");
         adopt_mesh_materials(props);
 
         bbh::MeshAccelParams p;
@@ -251,13 +248,18 @@ private:
 
     // The mesh: a nested mesh child, or `filename` loaded by Mitsuba's own loaders with this
     // shape's to_world, face_normals and flip_normals.
+    // Several nested meshes are merged into one (Mesh::merge, as Mitsuba's own `merge` does for
+    // meshes sharing a BSDF), so one BBH serves them all.
     ref<Mesh> nested_or_loaded_mesh(const Properties &props) {
         ref<Mesh> nested;
         for (auto &prop : props.objects()) {
             if (Mesh *mesh = prop.template try_get<Mesh>()) {
-                if (nested)
-                    Throw("bbh shape: expected one nested mesh, got more (one bbh shape wraps one mesh)");
-                nested = mesh;
+                if (mesh->emitter())
+                    Throw("bbh shape: declare the area emitter on the bbh shape, not on its nested mesh "
+                          "\"%s\" (an emitter attached to the nested mesh would never be sampled)", mesh->id());
+                nested = nested ? nested->merge(mesh) : ref<Mesh>(mesh);
+                if (nested.get() != mesh)
+                    nested->recompute_bbox();  // merge() keeps the first part's box
             }
         }
         const bool has_file = props.has_property("filename");
@@ -284,7 +286,7 @@ private:
             mesh_props.set("face_normals", props.get<bool>("face_normals"));
         if (props.has_property("flip_normals"))
             mesh_props.set("flip_normals", props.get<bool>("flip_normals"));
-        mesh_props.set_id(std::string(props.id()));
+        mesh_props.set_id(props.id().empty() ? filename : std::string(props.id()));
         return PluginManager::instance()->create_object<Mesh>(mesh_props);
     }
 

@@ -1,8 +1,15 @@
-"""Rendering a Mitsuba XML scene through the BBH integrators: `render_file`.
+"""Rendering a Mitsuba XML scene through the BBH: `render_file`.
 
-The scene's own integrator (path, direct, depth, aov) is replaced by its bbh_ twin with the same
-parameters; `integrator=` picks another one by name, including Mitsuba's native ones ('path')
-for comparisons.
+Two routes:
+- the shape-plugin route (scalar_* and llvm_* variants, the default): the scene keeps its own
+  integrator, whatever it is, and every mesh is swapped for a `bbh` shape wrapping it
+  (scene_load.wrap_meshes), so Mitsuba's own integrators trace the meshes through the BBH;
+  accel='mitsuba' renders the same scene over Mitsuba's own meshes (the A/B reference);
+- the integrator route (cuda_* variants, where OptiX cannot call a custom shape, and whenever a
+  bbh_* integrator is named): the scene's integrator (path, direct, depth, aov) is replaced by its
+  bbh_ twin with the same parameters.
+`integrator=` picks another integrator by name: a bbh_* one takes the integrator route, a native
+one ('path') the shape-plugin route.
 """
 from __future__ import annotations
 
@@ -15,7 +22,9 @@ from pathlib import Path
 import numpy as np
 
 from ..core import SCENE_BUILDER, SCENE_TRAVERSAL
+from .scene_load import load_scene_edited
 from .scene_parts import scene_pieces
+from .shape_plugin import available as plugin_available, supports_variant
 
 # The scene's integrator -> its twin; parameters copied over.
 TWINS = {"path": "bbh_path", "direct": "bbh_direct", "depth": "bbh_depth", "aov": "bbh_aov"}
@@ -43,13 +52,13 @@ class RenderResult:
                 "timings": self.timings}
 
 
-def _mitsuba(variant: str):
+def _mitsuba(variant: str, scalar_ok: bool = False):
     from .._llvm import configure_llvm
 
     configure_llvm()
     import mitsuba as mi
 
-    if variant.startswith("scalar"):
+    if variant.startswith("scalar") and not scalar_ok:
         raise ValueError(f"variant '{variant}': the BBH traces batches of rays; a scalar variant traces one ray "
                          "at a time and cannot call it. Use llvm_ad_rgb (or another llvm_/cuda_ variant)")
     if variant not in mi.variants():
@@ -92,21 +101,22 @@ def uses_define(path: Path, name: str) -> bool:
     return re.search(r"\$" + re.escape(name) + r"\b", Path(path).read_text()) is not None
 
 
-def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None):
-    """Loads an XML scene (Mitsuba's own errors pass through unchanged); res sets $res."""
-    mi = _mitsuba(variant)
+def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bbh_shapes=None,
+               for_integrators=True):
+    """Loads an XML scene (Mitsuba's own errors pass through unchanged). res: film width (height
+    keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
+    Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
+    for_integrators: the scene is for the bbh_* integrators (which refuse instances and media)."""
+    mi = _mitsuba(variant, scalar_ok=not for_integrators)
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
     params = {k: str(v) for k, v in (defines or {}).items()}
-    if res is not None:
-        if not uses_define(path, "res"):
-            raise ValueError(f"{path}: --res needs a film sized by $res (<integer name=\"width\" value=\"$res\"/>)")
-        params["res"] = str(int(res))
     _check_meshes_exist(path, params)
-    scene = mi.load_file(str(path), **params)
-    scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
-    return mi, scene
+    scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes)
+    if for_integrators:
+        scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
+    return mi, scene, edits
 
 
 def _check_meshes_exist(path: Path, defines: dict) -> None:
@@ -173,14 +183,109 @@ def parts_report(integrator_obj, name: str, accel_kind: str) -> dict:
     return parts
 
 
+NATIVE_INTEGRATORS = ("path", "direct", "depth", "aov", "volpath", "volpathmis", "prb", "prb_basic",
+                      "prb_projective", "direct_projective", "ptracer", "moment", "stokes", "prbvolpath")
+
+
+def choose_route(variant: str, own_type: str | None, integrator: str | None) -> str:
+    """'plugin' (Mitsuba's integrator over bbh shapes) or 'integrators' (bbh_* twins)."""
+    named = integrator or own_type
+    if named in BBH_INTEGRATORS:
+        return "integrators"
+    if not supports_variant(variant):
+        return "integrators"  # cuda: OptiX cannot call the bbh shape
+    ok, why = plugin_available()
+    if not ok:
+        raise RuntimeError(why)
+    return "plugin"
+
+
 def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel="bbh",
                 traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER, robust=False, seed=0, defines=None) -> RenderResult:
-    """Renders an XML scene; see the module doc for how the integrator is chosen."""
-    import drjit as dr
+    """Renders an XML scene; see the module doc for the two routes and how the integrator is chosen."""
+    from ..core import BUILDERS, TRAVERSALS
 
     path = Path(path)
-    mi, scene = load_scene(path, variant, defines, res)
+    # Checked here: errors raised inside a constructor reach us wrapped by Mitsuba.
+    if accel not in ("bbh", "mitsuba"):
+        raise ValueError(f"unknown accel '{accel}' (expected 'bbh' or 'mitsuba')")
+    if traversal not in TRAVERSALS:
+        raise ValueError(f"unknown traversal '{traversal}' (expected one of {', '.join(TRAVERSALS)})")
+    if builder not in BUILDERS:
+        raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file not found: {path}")
     own_type, own_params = scene_integrator(path, defines or {})
+    if choose_route(variant, own_type, integrator) == "plugin":
+        return _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
+                                    builder, robust, seed, defines)
+    return _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
+                                    builder, robust, seed, defines)
+
+
+def carried_params(name: str, own_params: dict) -> dict:
+    """The scene's own integrator settings that mean the same for another integrator `name`."""
+    if name in ("bbh_depth", "bbh_aov", "bbh_cost", "depth", "aov"):
+        return {}
+    if name in ("bbh_direct", "direct"):
+        return {k: v for k, v in own_params.items() if k in ("emitter_samples", "bsdf_samples",
+                                                             "shading_samples", "hide_emitters")}
+    return {k: v for k, v in own_params.items() if k in ("max_depth", "rr_depth", "hide_emitters")}
+
+
+def _timed_render(mi, scene, integrator, seed):
+    import drjit as dr
+
+    dr.sync_thread()
+    start = time.perf_counter()
+    img = mi.render(scene, integrator=integrator, seed=int(seed))
+    dr.eval(img)
+    dr.sync_thread()
+    seconds = time.perf_counter() - start
+    image = np.array(img, dtype=np.float32)
+    return (image[..., None] if image.ndim == 2 else image), seconds
+
+
+def _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
+                         robust, seed, defines) -> RenderResult:
+    shapes = {"builder": builder, "traversal": traversal, "robust": bool(robust)} if accel == "bbh" else None
+    mi, scene, edits = load_scene(path, variant, defines, res, spp, bbh_shapes=shapes, for_integrators=False)
+    if integrator is None or integrator == own_type:
+        integ = scene.integrator()
+    else:
+        integ = mi.load_dict({"type": integrator, **carried_params(integrator, own_params)})
+    name = integrator or own_type or "path"
+    image, seconds = _timed_render(mi, scene, integ, seed)
+    channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
+    parts = plugin_parts_report(scene, edits, name, accel, traversal, builder, robust)
+    return RenderResult(image=image, channels=channels, seconds=seconds, rays=None, parts=parts, integrator=name,
+                        variant=variant, timings={"route": "plugin"})
+
+
+def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -> dict:
+    """Which parts the shape-plugin route used and which it left out, with the reason."""
+    parts = {"route": f"shape plugin: Mitsuba's own '{name}' integrator traces the scene"}
+    if accel != "bbh":
+        parts["mesh BBH"] = "left out: accel=mitsuba (Mitsuba's own meshes and Embree)"
+    elif edits.wrapped:
+        tris = sum(int(s.effective_primitive_count()) for s in scene.shapes() if s.class_name() == "BBHShape")
+        parts["mesh BBH"] = (f"used: {len(edits.wrapped)} bbh shapes wrapping {edits.mesh_count} meshes "
+                             f"({tris} triangles), builder {builder}, traversal {traversal}")
+    else:
+        parts["mesh BBH"] = "left out: the scene has no meshes"
+    others = sorted(set(edits.native_shapes))
+    parts["analytic shapes"] = (f"traced by Mitsuba ({', '.join(others)})" if others else "left out: none in the scene")
+    parts["shadow rays"] = ("any-hit BBH traversal (ray_test)" if accel == "bbh" and edits.wrapped
+                            else "traced by Mitsuba")
+    parts["robust mode"] = ("n/a (Mitsuba's Embree settings apply)" if accel != "bbh" else
+                            "on: watertight triangle test, conservative boxes" if robust else
+                            "off: fast Moller-Trumbore (--robust for watertight)")
+    parts["counters"] = "left out: only bbh_cost counts (integrator route)"
+    return parts
+
+
+def _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
+                             robust, seed, defines) -> RenderResult:
     if integrator is None:
         if own_type in BBH_INTEGRATORS:
             name = own_type
@@ -189,50 +294,29 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
         elif own_type is None:
             name = "bbh_path"
         else:
-            raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin "
-                             f"(twins exist for {', '.join(TWINS)}); pick one with integrator=")
+            raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin for the {variant} "
+                             f"variant (twins exist for {', '.join(TWINS)}); pick one with integrator=")
         params = own_params
     else:
         name = integrator
-        # The scene's own path-length settings carry over to whatever integrator is asked for.
-        params = {k: v for k, v in own_params.items() if k in ("max_depth", "rr_depth", "hide_emitters")}
-        if name in ("bbh_depth", "bbh_aov", "bbh_cost", "depth", "aov"):
-            params = {}
-        if name in ("bbh_direct", "direct"):
-            params = {k: v for k, v in own_params.items() if k in ("emitter_samples", "bsdf_samples",
-                                                                   "shading_samples", "hide_emitters")}
-    from ..core import BUILDERS, TRAVERSALS
-
-    # Checked here: errors raised inside an integrator's constructor reach us wrapped by Mitsuba.
-    if accel not in ("bbh", "mitsuba"):
-        raise ValueError(f"unknown accel '{accel}' (expected 'bbh' or 'mitsuba')")
-    if traversal not in TRAVERSALS:
-        raise ValueError(f"unknown traversal '{traversal}' (expected one of {', '.join(TRAVERSALS)})")
-    if builder not in BUILDERS:
-        raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
+        params = carried_params(name, own_params)
     if name == "bbh_cost" and accel != "bbh":
         raise ValueError("bbh_cost counts the BBH's own box and triangle tests: it needs accel='bbh'")
+    mi, scene, _ = load_scene(path, variant, defines, res, spp)
     integ = make_integrator(mi, name, params, accel, traversal, builder, robust)
-    sensor = scene.sensors()[0]
-    dr.sync_thread()
-    start = time.perf_counter()
-    img = mi.render(scene, integrator=integ, spp=int(spp) if spp else 0, seed=int(seed))
-    dr.eval(img)
-    dr.sync_thread()
-    seconds = time.perf_counter() - start
-    image = np.array(img, dtype=np.float32)
-    if image.ndim == 2:
-        image = image[..., None]
-    channels = _channel_names(sensor.film(), image.shape[-1])
+    image, seconds = _timed_render(mi, scene, integ, seed)
+    channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
     acc = getattr(integ, "_accel", None)
-    timings = {}
+    timings = {"route": "integrators"}
     rays = None
     if acc is not None:
         rays = acc.stats.rays
-        timings = acc.stats.to_dict()
+        timings.update(acc.stats.to_dict())
         timings["build_seconds"] = getattr(acc, "build_seconds", 0.0)
-    return RenderResult(image=image, channels=channels, seconds=seconds, rays=rays,
-                        parts=parts_report(integ, name, accel), integrator=name, variant=variant, timings=timings)
+    parts = {"route": f"integrators: {name}" + (" (bbh_* twin)" if name in BBH_INTEGRATORS else "")}
+    parts.update(parts_report(integ, name, accel))
+    return RenderResult(image=image, channels=channels, seconds=seconds, rays=rays, parts=parts, integrator=name,
+                        variant=variant, timings=timings)
 
 
 def _channel_names(film, count: int) -> list:

@@ -1,0 +1,171 @@
+"""Loading an XML scene through Mitsuba's own parser, edited before it is instantiated:
+
+- `wrap_meshes`: every mesh shape becomes a `bbh` shape (the C++ plugin) wrapping it, with the
+  mesh's BSDF, area emitter and media moved onto the `bbh` shape, so that whatever integrator the
+  scene names traces its meshes through the BBH. Built-in rectangles and cubes sharing a BSDF
+  (and carrying nothing else) go into one `bbh` shape, as Mitsuba's own mesh merging would put
+  them into one Embree geometry.
+- film size and sample count overrides that work on every scene, not only on scenes that size
+  their film with `$res`.
+
+Relative paths resolve against the scene's folder, as with `mi.load_file`.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+# Mitsuba's shape plugins that instantiate a Mesh.
+MESH_PLUGINS = frozenset({"ply", "obj", "serialized", "rectangle", "cube"})
+# Meshes with the same attribute layout (positions, normals, uv), safe to merge into one.
+MERGEABLE_PLUGINS = frozenset({"rectangle", "cube"})
+# The bbh shape's own parameters (plugin/mitsuba_cpp/bbh_shape.cpp).
+BBH_SHAPE_PARAMS = ("builder", "traversal", "leaf_size", "robust", "counters")
+
+
+@dataclass
+class SceneEdits:
+    """What was changed before instantiation (for the CLI's parts table)."""
+    wrapped: list = field(default_factory=list)   # (bbh shape id, [mesh ids])
+    native_shapes: list = field(default_factory=list)  # plugin names of shapes left to Mitsuba
+    film: tuple | None = None                     # (width, height) after overrides
+    spp: int | None = None
+
+    @property
+    def mesh_count(self) -> int:
+        return sum(len(m) for _, m in self.wrapped)
+
+
+def _refs(props, mi):
+    for key in props.keys():
+        value = props[key]
+        if isinstance(value, mi.Properties.ResolvedReference):
+            yield key, value.index()
+
+
+def _parents(nodes, mi) -> dict:
+    """child index -> [(parent index, property name)]."""
+    parents = {}
+    for i, node in enumerate(nodes):
+        for key, child in _refs(node.props, mi):
+            parents.setdefault(child, []).append((i, key))
+    return parents
+
+
+def wrap_meshes(mi, state, shape_params: dict) -> SceneEdits:
+    """Rewrites the resolved parser state in place (after transform_all, before instantiate)."""
+    nodes = state.nodes
+    parents = _parents(nodes, mi)
+    moved_types = (mi.ObjectType.BSDF, mi.ObjectType.Emitter, mi.ObjectType.Medium)
+    edits = SceneEdits()
+    groups = {}  # (parent, bsdf index) -> new node index, for mergeable meshes
+    for i in range(len(nodes)):
+        node = nodes[i]
+        if node.type != mi.ObjectType.Shape:
+            continue
+        plugin = node.props.plugin_name()
+        if plugin not in MESH_PLUGINS:
+            if plugin not in ("shapegroup", "instance", "bbh"):
+                edits.native_shapes.append(plugin)
+            continue
+        owners = [(p, k) for p, k in parents.get(i, []) if nodes[p].type in (mi.ObjectType.Scene, mi.ObjectType.Shape)]
+        if len(owners) != 1:
+            continue  # referenced from several places (or none): leave it to Mitsuba
+        parent, key = owners[0]
+        mesh_props = node.props
+        moved = [(k, c) for k, c in _refs(mesh_props, mi) if nodes[c].type in moved_types]
+        bsdfs = [c for k, c in moved if nodes[c].type == mi.ObjectType.BSDF]
+        mergeable = plugin in MERGEABLE_PLUGINS and len(moved) == len(bsdfs) == 1
+        group_key = (parent, bsdfs[0]) if mergeable else None
+        mesh_id = mesh_props.id() or f"{plugin}_{i}"
+        if group_key in groups:
+            target = groups[group_key]
+            nodes[target].props[f"_mesh_{i}"] = mi.Properties.ResolvedReference(i)
+            nodes[parent].props.remove_property(key)
+            edits.wrapped[[n for n, _ in edits.wrapped].index(nodes[target].props.id())][1].append(mesh_id)
+            continue
+        wrapper = mi.parser.SceneNode()
+        wrapper.type = mi.ObjectType.Shape
+        wrapper.file_index, wrapper.offset = node.file_index, node.offset
+        props = mi.Properties("bbh")
+        props.set_id(mesh_id)
+        for name, value in shape_params.items():
+            props[name] = value
+        for k, c in moved:
+            props[k] = mi.Properties.ResolvedReference(c)
+            if not mergeable:  # Mesh::merge wants its parts to share one BSDF object
+                mesh_props.remove_property(k)
+        mesh_props.set_id(f"{mesh_id}.mesh")
+        node.props = mesh_props
+        props[f"_mesh_{i}"] = mi.Properties.ResolvedReference(i)
+        wrapper.props = props
+        nodes.append(wrapper)
+        new_index = len(nodes) - 1
+        parent_props = nodes[parent].props
+        parent_props[key] = mi.Properties.ResolvedReference(new_index)
+        nodes[parent].props = parent_props
+        if group_key is not None:
+            groups[group_key] = new_index
+        edits.wrapped.append((mesh_id, [mesh_id]))
+    return edits
+
+
+def _override_film(mi, state, res) -> tuple | None:
+    """res: None, an int (width; height keeps the film's aspect ratio) or (width, height)."""
+    size = None
+    for node in state.nodes:
+        if node.type != mi.ObjectType.Film:
+            continue
+        props = node.props
+        w, h = int(props.get("width", 768)), int(props.get("height", 576))
+        if res is not None:
+            if isinstance(res, (tuple, list)):
+                w, h = int(res[0]), int(res[1])
+            else:
+                w, h = int(res), max(1, round(int(res) * h / w))
+            props["width"], props["height"] = w, h
+            node.props = props
+        size = (w, h)
+    return size
+
+
+def _override_spp(mi, state, spp) -> int | None:
+    count = None
+    for node in state.nodes:
+        if node.type != mi.ObjectType.Sampler:
+            continue
+        props = node.props
+        if spp is not None:
+            props["sample_count"] = int(spp)
+            node.props = props
+        count = int(props.get("sample_count", 4))
+    return count
+
+
+def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=None, spp=None,
+                      bbh_shapes: dict | None = None):
+    """Parses, edits and instantiates an XML scene. bbh_shapes: None keeps Mitsuba's meshes (and
+    Mitsuba's mesh merging); a dict of bbh shape parameters wraps every mesh. Returns
+    (scene, SceneEdits)."""
+    path = Path(path)
+    config = mi.parser.ParserConfig(variant)
+    if bbh_shapes is not None:
+        config.merge_meshes = False  # one bbh shape per mesh (or group), built below
+    state = mi.parser.parse_file(config, str(path), **{k: str(v) for k, v in (defines or {}).items()})
+    edits = SceneEdits()
+    edits.film = _override_film(mi, state, res)
+    edits.spp = _override_spp(mi, state, spp)
+    mi.parser.transform_all(config, state)
+    if bbh_shapes is not None:
+        wrapped = wrap_meshes(mi, state, bbh_shapes)
+        edits.wrapped, edits.native_shapes = wrapped.wrapped, wrapped.native_shapes
+    # instantiate() does not add the scene's folder to the resolver as load_file does.
+    previous = mi.file_resolver()
+    resolver = mi.FileResolver(previous)
+    resolver.prepend(str(path.resolve().parent))
+    mi.set_file_resolver(resolver)
+    try:
+        scene = mi.parser.instantiate(config, state)
+    finally:
+        mi.set_file_resolver(previous)
+    return scene, edits
