@@ -290,12 +290,14 @@ private:
         return PluginManager::instance()->create_object<Mesh>(mesh_props);
     }
 
-    // A BSDF or medium declared on the nested mesh serves this shape unless it has its own.
+    // A BSDF or medium declared on the nested mesh serves this shape unless it has its own. An
+    // emitting bbh shape keeps its own default BSDF: Mitsuba makes that one black for emitters,
+    // while the nested mesh (not emitting) got a grey one.
     void adopt_mesh_materials(const Properties &props) {
         bool own_bsdf = false;
         for (auto &prop : props.objects())
             own_bsdf |= prop.template try_get<BSDF>() != nullptr;
-        if (!own_bsdf && m_mesh->bsdf())
+        if (!own_bsdf && !m_emitter && m_mesh->bsdf())
             m_bsdf = m_mesh->bsdf();
         // Shape's medium getters are const; the mesh is ours, so taking a reference is fine.
         if (!m_interior_medium && m_mesh->interior_medium())
