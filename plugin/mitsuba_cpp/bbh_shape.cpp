@@ -257,7 +257,17 @@ private:
                 if (mesh->emitter())
                     Throw("bbh shape: declare the area emitter on the bbh shape, not on its nested mesh "
                           "\"%s\" (an emitter attached to the nested mesh would never be sampled)", mesh->id());
-                nested = nested ? nested->merge(mesh) : ref<Mesh>(mesh);
+                if (!nested) {
+                    nested = mesh;
+                    continue;
+                }
+                try {
+                    nested = nested->merge(mesh);
+                } catch (const std::exception &) {
+                    Throw("bbh shape: cannot merge nested mesh \"%s\" with \"%s\": meshes in one bbh shape "
+                          "must share one BSDF object (a <ref>) and have the same vertex attributes",
+                          mesh->id(), nested->id());
+                }
                 if (nested.get() != mesh)
                     nested->recompute_bbox();  // merge() keeps the first part's box
             }
