@@ -35,22 +35,30 @@ def test_xml_error_names_the_file(tmp_path):
         render_file(p, spp=1)
 
 
-def test_scalar_variant_refused():
+def test_scalar_variant_refused_by_the_bbh_integrators_only():
     with pytest.raises(ValueError, match="scalar"):
-        render_file(SCENES_DIR / "icosahedron.xml", variant="scalar_rgb", spp=1)
+        render_file(SCENES_DIR / "icosahedron.xml", variant="scalar_rgb", spp=1, integrator="bbh_path")
+    r = render_file(SCENES_DIR / "icosahedron.xml", variant="scalar_rgb", spp=1, res=8)  # shape-plugin route
+    assert r.parts["mesh BBH"].startswith("used") and r.image.shape == (8, 8, 3)
 
 
-def test_instances_refused_naming_the_shape(tmp_path):
-    p = write(tmp_path, '<shape type="shapegroup" id="grp"><shape type="sphere"/></shape>'
-                        '<shape type="instance" id="inst"><ref id="grp"/></shape>')
+INSTANCES = ('<shape type="shapegroup" id="grp"><shape type="sphere"/></shape>'
+             '<shape type="instance" id="inst"><ref id="grp"/></shape>')
+MEDIUM = '<shape type="sphere" id="fog"><medium type="homogeneous" name="interior"/></shape>'
+
+
+def test_instances_refused_by_the_bbh_integrators_naming_the_shape(tmp_path):
+    p = write(tmp_path, INSTANCES)
     with pytest.raises(ValueError, match="Instance 'inst'.*instancing"):
-        render_file(p, spp=1)
+        render_file(p, spp=1, integrator="bbh_path")
+    assert render_file(p, spp=1).image.shape == (8, 8, 3)  # Mitsuba's own integrator: fine
 
 
-def test_media_refused_naming_the_shape(tmp_path):
-    p = write(tmp_path, '<shape type="sphere" id="fog"><medium type="homogeneous" name="interior"/></shape>')
+def test_media_refused_by_the_bbh_integrators_naming_the_shape(tmp_path):
+    p = write(tmp_path, MEDIUM + '<integrator type="volpath"/>')
     with pytest.raises(ValueError, match="fog.*media"):
-        render_file(p, spp=1)
+        render_file(p, spp=1, integrator="bbh_path")
+    assert render_file(p, spp=1).integrator == "volpath"
 
 
 def test_mitsuba_errors_pass_through(tmp_path):
@@ -76,5 +84,5 @@ def test_cli_render_writes_exr_and_png(tmp_path, capsys):
     assert main(["render", str(SCENES_DIR / "icosahedron.xml"), "--res", "16", "--spp", "2", "-o", str(out)]) == 0
     text = capsys.readouterr().out
     assert out.is_file() and out.with_suffix(".png").is_file()
-    assert "rays traced" in text and "mesh BBH" in text and "shadow rays" in text
+    assert "render time" in text and "mesh BBH" in text and "shadow rays" in text and "shape plugin" in text
     assert mi.Bitmap(str(out)).channel_count() == 3

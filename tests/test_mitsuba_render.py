@@ -53,8 +53,17 @@ def test_bbh_path_matches_native_path_sample_for_sample():
 
 
 def test_scene_integrator_maps_to_twin_and_parts_reported():
-    r = render_file(SCENES_DIR / "cbox.xml", res=16, spp=2)
-    assert r.integrator == "bbh_path"
+    # The integrator route (what cuda variants take): the scene's path becomes bbh_path.
+    from bbh.mitsuba.render import _render_integrator_route, choose_route, scene_integrator
+
+    path = SCENES_DIR / "cbox.xml"
+    assert choose_route("llvm_ad_rgb", "path", None) == "plugin"
+    assert choose_route("cuda_ad_rgb", "path", None) == "integrators"
+    assert choose_route("llvm_ad_rgb", "path", "bbh_path") == "integrators"
+    own_type, own_params = scene_integrator(path, {})
+    r = _render_integrator_route(path, None, own_type, own_params, 2, 16, "llvm_ad_rgb", "bbh", "wide", "sah",
+                                 False, 0, None)
+    assert r.integrator == "bbh_path" and r.parts["route"].startswith("integrators")
     assert "Sphere" in r.parts["analytic shapes"] and r.parts["analytic shapes"].startswith("used")
     assert r.parts["counters"].startswith("left out") and r.parts["robust mode"].startswith("off")
     r = render_file(SCENES_DIR / "suzanne.xml", res=16, spp=2, integrator="bbh_depth")

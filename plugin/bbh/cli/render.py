@@ -73,10 +73,11 @@ def run(args) -> int:
         return 0
     h, w, c = result.image.shape
     print(f"{args.scene}: {result.integrator} ({result.variant}), {w}x{h}, channels {', '.join(result.channels)}")
-    rays = f"{result.rays:,}" if result.rays is not None else "n/a (Mitsuba native)"
     t = result.timings
-    rows = [["render time", f"{result.seconds:.3f} s"], ["rays traced", rays]]
-    if t:
+    rows = [["render time", f"{result.seconds:.3f} s"]]
+    if result.rays is not None:
+        rows.append(["rays traced", f"{result.rays:,}"])
+    if "closest_rays" in t:  # the integrator route counts its own rays
         rows += [["  closest-hit rays", f"{t['closest_rays']:,}"], ["  shadow rays (any-hit)", f"{t['shadow_rays']:,}"],
                  ["  tracing", f"{t['trace_seconds']:.3f} s"], ["  Dr.Jit kernels (shading)", f"{t['eval_seconds']:.3f} s"],
                  ["  hits to Mitsuba (glue)", f"{t['convert_seconds']:.3f} s"]]

@@ -250,8 +250,10 @@ def _render_plugin_route(path, integrator, own_type, own_params, spp, res, varia
                          robust, seed, defines) -> RenderResult:
     shapes = {"builder": builder, "traversal": traversal, "robust": bool(robust)} if accel == "bbh" else None
     mi, scene, edits = load_scene(path, variant, defines, res, spp, bbh_shapes=shapes, for_integrators=False)
-    if integrator is None or integrator == own_type:
+    if (integrator is None or integrator == own_type) and scene.integrator() is not None:
         integ = scene.integrator()
+    elif integrator is None:
+        integ = mi.load_dict({"type": "path"})  # what mi.load_file gives a scene without one
     else:
         integ = mi.load_dict({"type": integrator, **carried_params(integrator, own_params)})
     name = integrator or own_type or "path"

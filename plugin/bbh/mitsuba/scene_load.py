@@ -81,7 +81,7 @@ def wrap_meshes(mi, state, shape_params: dict) -> SceneEdits:
         if group_key in groups:
             target = groups[group_key]
             nodes[target].props[f"_mesh_{i}"] = mi.Properties.ResolvedReference(i)
-            nodes[parent].props.remove_property(key)
+            del nodes[parent].props[key]
             edits.wrapped[[n for n, _ in edits.wrapped].index(nodes[target].props.id())][1].append(mesh_id)
             continue
         wrapper = mi.parser.SceneNode()
@@ -94,7 +94,7 @@ def wrap_meshes(mi, state, shape_params: dict) -> SceneEdits:
         for k, c in moved:
             props[k] = mi.Properties.ResolvedReference(c)
             if not mergeable:  # Mesh::merge wants its parts to share one BSDF object
-                mesh_props.remove_property(k)
+                del mesh_props[k]
         mesh_props.set_id(f"{mesh_id}.mesh")
         node.props = mesh_props
         props[f"_mesh_{i}"] = mi.Properties.ResolvedReference(i)
