@@ -7,7 +7,7 @@ from pathlib import Path
 from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from .output import emit_json, format_table
 
-INTEGRATOR_CHOICES = ["bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost", "path", "direct", "depth"]
+BBH_INTEGRATOR_CHOICES = ["bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost"]
 
 
 def parse_defines(items) -> dict:
@@ -23,8 +23,10 @@ def parse_defines(items) -> dict:
 def add_common_render_args(p) -> None:
     p.add_argument("scene", type=Path, help="Mitsuba XML scene file")
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the scene's)")
-    p.add_argument("--res", type=int, default=None, help="image width and height (sets the scene's $res)")
-    p.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (llvm_* or cuda_*; not scalar_*)")
+    p.add_argument("--res", type=int, default=None,
+                   help="image width; the height keeps the film's aspect ratio (any film, $res or not)")
+    p.add_argument("--variant", default="llvm_ad_rgb",
+                   help="Mitsuba variant: scalar_*/llvm_* (bbh shapes) or cuda_* (bbh_* integrators)")
     p.add_argument("--traversal", default=SCENE_TRAVERSAL, choices=list(TRAVERSALS), help="BBH traversal")
     p.add_argument("--builder", default=SCENE_BUILDER, choices=list(BUILDERS), help="BBH builder")
     p.add_argument("--robust", action="store_true", help="watertight triangle test, conservative boxes")
@@ -37,18 +39,24 @@ def add_common_render_args(p) -> None:
 def register(sub) -> None:
     p = sub.add_parser(
         "render", help="render a Mitsuba XML scene through the BBH",
-        description="Loads a Mitsuba 3 XML scene and renders it with the scene's integrator replaced by its "
-                    "bbh_ twin (path -> bbh_path, direct -> bbh_direct, depth -> bbh_depth, aov -> bbh_aov), "
-                    "every ray traced by the BBH (or by Mitsuba's own accel with --accel mitsuba). Writes an "
-                    "EXR (all channels) and a tonemapped sRGB PNG beside it; prints the render time, the rays "
-                    "traced and which parts of the plugin the scene used or left out.",
+        description="Loads a Mitsuba 3 XML scene and renders it through the BBH. In scalar_* and llvm_* "
+                    "variants the scene keeps its own integrator, whatever it is (path, volpath, prb, "
+                    "direct_projective, ...), and every mesh is swapped for a `bbh` shape (the C++ shape plugin) "
+                    "wrapping it, so Mitsuba's own integrator traces the meshes through the BBH; --accel mitsuba "
+                    "renders the same scene over Mitsuba's own meshes. In cuda_* variants (Mitsuba's OptiX "
+                    "pipeline cannot call a custom shape) and with --integrator bbh_*, the scene's integrator is "
+                    "replaced by its bbh_ twin (path -> bbh_path, direct -> bbh_direct, depth -> bbh_depth, "
+                    "aov -> bbh_aov), every ray traced by the BBH. Writes an EXR (all channels) and a tonemapped "
+                    "sRGB PNG beside it; prints the render time and which parts the render used or left out.",
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_common_render_args(p)
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
     p.add_argument("--accel", default="bbh", choices=["bbh", "mitsuba"], help="who traces the rays")
-    p.add_argument("--integrator", default=None, choices=INTEGRATOR_CHOICES,
-                   help="integrator to use instead of the scene's twin (path/direct/depth: Mitsuba's native)")
+    p.add_argument("--integrator", default=None, metavar="NAME",
+                   help="integrator instead of the scene's own: a bbh_* one (" + ", ".join(BBH_INTEGRATOR_CHOICES) +
+                        ") takes the integrator route; any Mitsuba integrator (path, volpath, prb, ...) renders "
+                        "over bbh shapes")
     p.set_defaults(func=run)
 
 
