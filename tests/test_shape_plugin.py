@@ -209,3 +209,28 @@ def test_res_and_spp_work_on_any_film(tmp_path):
     assert "$res" not in xml.read_text().split("<film")[1].split("</film>")[0]
     r = render_file(xml, res=32, spp=1)
     assert r.image.shape[:2] == (16, 32)
+
+
+@pytest.mark.parametrize("scene", sorted(p.stem for p in SCENES_DIR.glob("*.xml")))
+def test_project_scenes_same_seed_same_image(scene):
+    """Each project scene with its own integrator, over bbh shapes and over Mitsuba's meshes."""
+    a = render_file(SCENES_DIR / f"{scene}.xml", res=24, spp=4, seed=1)
+    b = render_file(SCENES_DIR / f"{scene}.xml", res=24, spp=4, seed=1, accel="mitsuba")
+    assert a.parts["mesh BBH"].startswith("used") and b.parts["mesh BBH"].startswith("left out")
+    assert _mean_rel(a.image, b.image) <= MEAN_REL_MAX
+
+
+def test_direct_calls_on_the_shape_in_llvm():
+    """Outside Embree (a Python call on the shape itself) the shape traces a whole wavefront."""
+    mi.set_variant("llvm_ad_rgb")
+    ours = mi.load_dict({"type": "bbh", "filename": SUZANNE})
+    scene = mi.load_dict({"type": "scene", "m": {"type": "obj", "filename": SUZANNE}})
+    rng = np.random.default_rng(0)
+    d = rng.normal(size=(3, 2000)).astype(np.float32) * 0.15
+    d[2] = -1
+    ray = mi.Ray3f(mi.Point3f(0.1, 0.2, 5.0), mi.Vector3f(d))
+    pa, pb = ours.ray_intersect_preliminary(ray), scene.ray_intersect_preliminary(ray)
+    ta, tb = np.array(pa.t), np.array(pb.t)
+    assert np.isfinite(tb).sum() > 500 and np.array_equal(np.isfinite(ta), np.isfinite(tb))
+    assert np.allclose(ta[np.isfinite(tb)], tb[np.isfinite(tb)], rtol=1e-5)
+    assert np.array_equal(np.array(ours.ray_test(ray)), np.array(scene.ray_test(ray)))
