@@ -77,8 +77,8 @@ public:
             m_accel->intersect(packet, bbh::PacketHits{t, u, v, prim});
             lanes.scatter_hits(begin, packet.count, t, prim);
         }
-        FloatP t_out = lanes.template result<FloatP>(lanes.t);
-        FloatP prim_f = lanes.template result<FloatP>(lanes.prim_as_float);
+        FloatP t_out = lanes.template result<FloatP>(Lanes<FloatP>::T);
+        FloatP prim_f = lanes.template result<FloatP>(Lanes<FloatP>::PRIM);
         dr::mask_t<FloatP> valid = active && (prim_f >= 0.f);
         return { valid, dr::select(valid, t_out, dr::Infinity<FloatP>),
                  Point<FloatP, 2>(dr::select(valid, prim_f, 0.f), 0.f), UInt32P((uint32_t) -1),
@@ -94,9 +94,9 @@ public:
             std::fill(hit, hit + kLanes, false);
             m_accel->occluded(packet, hit);
             for (int i = 0; i < packet.count; ++i)
-                lanes.t[begin + i] = hit[i] ? 1.f : 0.f;
+                lanes.col[Lanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
         }
-        return active && (lanes.template result<FloatP>(lanes.t) > 0.f);
+        return active && (lanes.template result<FloatP>(Lanes<FloatP>::T) > 0.f);
     }
 
     MI_SHAPE_DEFINE_RAY_INTERSECT_METHODS()
@@ -169,46 +169,42 @@ public:
 private:
     static constexpr int kLanes = bbh::RayPacket::kMaxLanes;
 
-    // Rays of one call as host arrays: a packet's lanes, one scalar ray, or (JIT variants,
-    // direct calls only) a whole evaluated wavefront copied to the host and back.
+    // Rays of one call as host arrays: a packet's lanes or one scalar ray (on the stack: Embree
+    // calls this for every packet), or, for direct JIT calls outside Embree, a whole evaluated
+    // wavefront copied to the host and back.
     template <typename FloatP> struct Lanes {
+        static constexpr bool Jit = dr::is_jit_v<FloatP>;
+        static constexpr size_t Fixed = Jit ? 1 : (dr::is_array_v<FloatP> ? dr::size_v<FloatP> : 1);
+        enum Column { OX, OY, OZ, DX, DY, DZ, TMAX, T, PRIM, ACTIVE, kColumns };
         size_t size = 0;
-        std::vector<float> ox, oy, oz, dx, dy, dz, tmax, t, prim_as_float;
-        std::vector<uint8_t> active;
+        float fixed[kColumns][Fixed];
+        std::vector<float> heap;
+        float *col[kColumns];
         bool active_lane[kLanes];
 
         template <typename Ray3fP> Lanes(const Ray3fP &ray, const dr::mask_t<FloatP> &mask) {
-            size = dr::width(ray.o.x());
-            if constexpr (dr::is_jit_v<FloatP>) {
-                size = std::max({ size, dr::width(ray.d.x()), dr::width(mask) });
+            if constexpr (Jit) {
+                size = std::max({ dr::width(ray.o.x()), dr::width(ray.d.x()), dr::width(mask) });
                 dr::eval(ray, mask);
-            }
-            for (auto *a : { &ox, &oy, &oz, &dx, &dy, &dz, &tmax, &t, &prim_as_float })
-                a->assign(size, 0.f);
-            active.assign(size, 0);
-            copy(ox, ray.o.x()); copy(oy, ray.o.y()); copy(oz, ray.o.z());
-            copy(dx, ray.d.x()); copy(dy, ray.d.y()); copy(dz, ray.d.z());
-            copy(tmax, ray.maxt);
-            using BoolP = dr::mask_t<FloatP>;
-            if constexpr (dr::is_jit_v<FloatP>) {
-                std::vector<bool> tmp;
-                auto m = dr::select(BoolP(mask), FloatP(1.f), FloatP(0.f));
-                std::vector<float> mf(size);
-                copy(mf, m);
-                for (size_t i = 0; i < size; ++i) active[i] = mf[i] != 0.f;
-            } else if constexpr (dr::is_array_v<FloatP>) {
-                for (size_t i = 0; i < size; ++i) active[i] = mask.entry(i);
+                heap.assign(kColumns * size, 0.f);
+                for (int c = 0; c < kColumns; ++c) col[c] = heap.data() + c * size;
             } else {
-                active[0] = mask;
+                size = Fixed;
+                for (int c = 0; c < kColumns; ++c) col[c] = fixed[c];
             }
-            std::fill(t.begin(), t.end(), dr::Infinity<float>);
-            std::fill(prim_as_float.begin(), prim_as_float.end(), -1.f);
+            copy(OX, ray.o.x()); copy(OY, ray.o.y()); copy(OZ, ray.o.z());
+            copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
+            copy(TMAX, ray.maxt);
+            copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
+            std::fill(col[T], col[T] + size, dr::Infinity<float>);
+            std::fill(col[PRIM], col[PRIM] + size, -1.f);
         }
 
-        template <typename V> void copy(std::vector<float> &dst, const V &src) {
+        template <typename V> void copy(Column c, const V &src) {
+            float *dst = col[c];
             if constexpr (dr::is_jit_v<V>) {
-                if (dr::width(src) == size) dr::store(dst.data(), src);
-                else std::fill(dst.begin(), dst.end(), dr::slice(src, 0));  // a broadcast literal
+                if (dr::width(src) == size) dr::store(dst, src);
+                else std::fill(dst, dst + size, dr::slice(src, 0));  // a broadcast literal
             } else if constexpr (dr::is_array_v<V>) {
                 for (size_t i = 0; i < size; ++i) dst[i] = src.entry(i);
             } else {
@@ -219,29 +215,28 @@ private:
         bbh::RayPacket packet(size_t begin) {
             bbh::RayPacket p;
             p.count = int(std::min<size_t>(kLanes, size - begin));
-            p.ox = ox.data() + begin; p.oy = oy.data() + begin; p.oz = oz.data() + begin;
-            p.dx = dx.data() + begin; p.dy = dy.data() + begin; p.dz = dz.data() + begin;
-            p.tmax = tmax.data() + begin;
-            for (int i = 0; i < p.count; ++i) active_lane[i] = active[begin + i] != 0;
+            p.ox = col[OX] + begin; p.oy = col[OY] + begin; p.oz = col[OZ] + begin;
+            p.dx = col[DX] + begin; p.dy = col[DY] + begin; p.dz = col[DZ] + begin;
+            p.tmax = col[TMAX] + begin;
+            for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f;
             p.active = active_lane;
             return p;
         }
 
         void scatter_hits(size_t begin, int count, const float *hit_t, const int32_t *hit_prim) {
             for (int i = 0; i < count; ++i) {
-                t[begin + i] = hit_t[i];
-                prim_as_float[begin + i] = float(hit_prim[i]);
+                col[T][begin + i] = hit_t[i];
+                col[PRIM][begin + i] = float(hit_prim[i]);
             }
         }
 
-        template <typename Out> Out result(const std::vector<float> &values) const {
+        template <typename Out> Out result(Column c) const {
+            const float *values = col[c];
             if constexpr (dr::is_jit_v<Out>)
-                return dr::load<Out>(values.data(), size);
-            else if constexpr (dr::is_array_v<Out>) {
-                Out r;
-                for (size_t i = 0; i < size; ++i) r.set_entry(i, values[i]);
-                return r;
-            } else
+                return dr::load<Out>(values, size);
+            else if constexpr (dr::is_array_v<Out>)
+                return dr::load<Out>(values);
+            else
                 return values[0];
         }
     };
