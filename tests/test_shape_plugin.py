@@ -21,7 +21,9 @@ SUZANNE = str(SCENES_DIR / "meshes" / "suzanne.obj")
 MEAN_REL_MAX = 1e-4
 mi.set_log_level(mi.LogLevel.Error)
 
-pytestmark = pytest.mark.skipif(not available()[0], reason=available()[1])
+def test_plugin_is_installed_with_the_package():
+    ok, where = available()
+    assert ok, where  # the build must ship it: without it every scene falls back to nothing
 
 
 @pytest.fixture(params=["llvm_ad_rgb", "scalar_rgb"])
