@@ -1,4 +1,6 @@
-"""Peers of the BBH (one adapter module each under peers/) and the experiments comparing them.
+"""Peers of the BBH (one adapter module each under peers/) and the experiments comparing them
+(throughput, hit and image diffs, accuracy, convergence, the stability suite, the report).
 
-Installed beside ``bbh`` as the top-level package ``comparisons``.
+Installed as ``bbh.comparisons`` (the source folder is the top-level ``comparisons/``). It
+imports ``bbh`` and ``bbh.mitsuba``; nothing in those imports it back.
 """

@@ -1,7 +1,7 @@
-"""The render benchmark of issue 3: the Cornell box (scenes/cbox.xml) at 256x256, 64 spp; render time
+"""The render benchmark: the Cornell box (the project scene cbox.xml) at 256x256, 64 spp; render time
 of bbh_path (accel=bbh) over Mitsuba's native C++ `path`, in one run, and where the time goes.
 
-    python -m comparisons.render_benchmark [--res 256] [--spp 64] [--repeats 1] [--json]
+    python -m bbh.comparisons.render_benchmark [--res 256] [--spp 64] [--repeats 1] [--json]
 
 Each configuration renders once at 32x32 first (kernel compilation and the BBH build's first
 touch out of the timing), then `repeats` times at full size (median reported). Breakdown of a
@@ -13,9 +13,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-from pathlib import Path
 
-SCENE = Path(__file__).resolve().parents[1] / "scenes" / "cbox.xml"
+from bbh.data import scene_dir
+
+SCENE = scene_dir() / "cbox.xml"
 CONFIGS = [("path", "mitsuba", "sah", "wide"),          # Mitsuba native (accel unused)
            ("bbh_path", "bbh", "sah", "wide"),            # the plugin's defaults
            ("bbh_path", "bbh", "median", "dirheur"),      # the article's configuration
@@ -54,7 +55,7 @@ def run(res=256, spp=64, repeats=1, scene=SCENE, progress=None):
 def main(argv=None) -> int:
     from tqdm import tqdm
 
-    from bbh.cli.output import emit_json, format_table
+    from bbh.output import emit_json, format_table
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--res", type=int, default=256)

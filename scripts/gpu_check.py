@@ -130,7 +130,7 @@ def agreement(name, bvh, o, d, dev) -> dict:
 def throughput(name, bvh, v, f, o, d, reps) -> dict:
     """Mrays/s of every traversal and of OptiX on the same Dr.Jit CUDA rays."""
     import drjit as dr
-    from comparisons.peers.mitsuba_native import MitsubaNativePeer
+    from bbh.comparisons.peers.mitsuba_native import MitsubaNativePeer
 
     peer = MitsubaNativePeer(v, f, variant="cuda_ad_rgb")
     ray = peer.rays(o, d)

@@ -10,9 +10,9 @@ import pytest
 import bbh.mitsuba  # noqa: F401
 import mitsuba as mi
 
-from comparisons.hit_agreement import HitArrays, classify
-from comparisons.image_stats import tile_welch_test
-from comparisons.scene_diff import diff_scene
+from bbh.comparisons.hit_agreement import HitArrays, classify
+from bbh.comparisons.image_stats import tile_welch_test
+from bbh.comparisons.scene_diff import diff_scene
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 SCENES = sorted(p.stem for p in SCENES_DIR.glob("*.xml"))

@@ -11,7 +11,7 @@ import bbh.mitsuba  # noqa: F401  (registers the integrators)
 import mitsuba as mi
 
 from bbh.mitsuba.render import render_file
-from comparisons.image_stats import same_estimator_stats
+from bbh.comparisons.image_stats import same_estimator_stats
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 SCENES = sorted(p.stem for p in SCENES_DIR.glob("*.xml"))

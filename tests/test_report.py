@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from comparisons.report.sections import SECTION_IDS
+from bbh.comparisons.report.sections import SECTION_IDS
 
 REPORT_TIMEOUT_S = 900
 
@@ -93,7 +93,7 @@ def test_sections_whose_producers_exist_have_real_content(report):
     for mesh in ("bunny", "suzanne", "ico"):
         assert (mesh, "mitsuba-llvm", "") in tracers and (mesh, "embreex", "") in tracers
         assert {(mesh, "bbh", f"{b}/{t}") for b in bbh.BUILDERS for t in bbh.TRAVERSALS} <= tracers
-        if _have("warp") and _have("comparisons.peers.warp_peer"):
+        if _have("warp") and _have("bbh.comparisons.peers.warp_peer"):
             assert (mesh, "warp-cpu", "") in tracers
     assert _blocks(tp, "figure")
 
@@ -114,7 +114,7 @@ def test_sections_whose_producers_exist_have_real_content(report):
 
     diffs = _section(results, "diffs")
     if _have("comparisons.scene_diff"):
-        from comparisons.report.settings import project_scenes
+        from bbh.comparisons.report.settings import project_scenes
 
         assert diffs["status"] == "ok"
         summary = next(b for b in _blocks(diffs, "table") if b["id"] == "diffs-summary")
@@ -123,7 +123,7 @@ def test_sections_whose_producers_exist_have_real_content(report):
         assert diffs["status"] == "unavailable"
 
     stability = _section(results, "stability")
-    if _have("bbh.stability"):
+    if _have("bbh.comparisons.stability"):
         assert stability["status"] in ("ok", "partial") and _blocks(stability, "table")
     else:
         assert stability["status"] == "unavailable"
@@ -312,8 +312,8 @@ def test_stability_table_numbers_come_from_the_suite_results(report):
     suite's raw results (to the printed precision)."""
     section = _section(report["results"], "stability")
     tables = _blocks(section, "table")
-    if not _have("bbh.stability"):
-        pytest.skip("bbh.stability is not there yet: the section states it is unavailable")
+    if not _have("bbh.comparisons.stability"):
+        pytest.skip("bbh.comparisons.stability is not there yet: the section states it is unavailable")
     raw = np.array(_numbers(section["data"]["results"]))
     checked = 0
     for t in tables:
@@ -359,7 +359,7 @@ def test_gpu_rows_are_shown_with_their_device(tmp_path):
 
 def test_gpu_check_layout_is_read(tmp_path):
     """The layout scripts/gpu_check.py writes: per-mesh throughput with an OptiX row."""
-    from comparisons.report.gpu import load_gpu_rows
+    from bbh.comparisons.report.gpu import load_gpu_rows
 
     gpu = tmp_path / "gpu_check.json"
     gpu.write_text(json.dumps({"available": True, "device": "Test GPU Y", "meshes": {"ico": {"throughput": {
@@ -374,7 +374,7 @@ def test_gpu_check_layout_is_read(tmp_path):
 
 
 def test_gpu_json_without_a_device_is_refused(tmp_path):
-    from comparisons.report.gpu import load_gpu_rows
+    from bbh.comparisons.report.gpu import load_gpu_rows
 
     bad = tmp_path / "gpu.json"
     bad.write_text(json.dumps({"rows": [{"mesh": "bunny", "mrays_per_s": 1.0}]}))
@@ -398,7 +398,7 @@ def test_bad_arguments_give_clear_errors(tmp_path):
 
 
 def test_markdown_tables_of_the_stability_suite_are_split_into_cells():
-    from comparisons.report.sections.stability import split_markdown
+    from bbh.comparisons.report.sections.stability import split_markdown
 
     parts = split_markdown("# Title\nsome text\n\n| case | leaks |\n|---|--:|\n| edge | 0 |\n| quad | 12 |\n\nafter\n"
                            "- one\n- two")

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import bbh
-from bbh.stability import CASES, format_markdown, run_suite
-from bbh.stability import geometry as g
-from bbh.stability.cases import mitsuba_test10_rays
+from bbh.comparisons.stability import CASES, format_markdown, run_suite
+from bbh.comparisons.stability import geometry as g
+from bbh.comparisons.stability.cases import mitsuba_test10_rays
 
 OURS = ["bbh-fast", "bbh-robust"]
 RAYS = 20_000

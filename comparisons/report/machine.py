@@ -9,9 +9,10 @@ import sys
 from importlib import metadata
 from pathlib import Path
 
+from bbh.data import source_root
+
 PACKAGES = ("mitsuba-bbh", "mitsuba", "drjit", "numpy", "embreex", "warp-lang", "trimesh", "matplotlib",
             "karellen-llvm-core", "tqdm")
-REPO_ROOT = Path(__file__).resolve().parents[2]
 
 
 def cpu_model() -> str:
@@ -45,12 +46,16 @@ def package_versions() -> dict:
 
 
 def git_revision() -> dict | None:
-    """Commit of the source tree and whether it had uncommitted changes (read-only git calls)."""
+    """Commit of the source checkout and whether it had uncommitted changes (read-only git
+    calls); None outside a checkout (an installed wheel) or where git cannot tell."""
+    root = source_root()
+    if root is None:
+        return None
     try:
-        commit = subprocess.run(["git", "-C", str(REPO_ROOT), "rev-parse", "--short", "HEAD"],
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"],
                                 capture_output=True, text=True, timeout=10, check=True).stdout.strip()
         # report/ itself is excluded: rewriting the committed report must not mark it dirty
-        dirty = subprocess.run(["git", "-C", str(REPO_ROOT), "status", "--porcelain", "--untracked-files=no",
+        dirty = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no",
                                 "--", ".", ":(exclude)report"],
                                capture_output=True, text=True, timeout=10, check=True).stdout.strip()
     except (OSError, subprocess.SubprocessError):

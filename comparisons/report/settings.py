@@ -1,4 +1,4 @@
-"""Experiment sizes of the two report modes, and where the project's scenes are.
+"""Experiment sizes of the two report modes, and where the project's scenes are (bbh.data).
 
 full: what is committed under report/ (about 15-20 minutes on 2 cores);
 quick: the same experiments, small (a few minutes on 2 cores), for tests and CI.
@@ -8,10 +8,13 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from .machine import REPO_ROOT
+from bbh.data import project_scenes, source_root
 
-SCENE_DIR = REPO_ROOT / "scenes"
-DEFAULT_GPU_JSON = REPO_ROOT / "report" / "gpu" / "gpu_check.json"
+
+def default_gpu_json() -> Path | None:
+    """report/gpu/gpu_check.json of the source checkout (None outside one)."""
+    root = source_root()
+    return None if root is None else root / "report" / "gpu" / "gpu_check.json"
 
 
 @dataclass(frozen=True)
@@ -45,13 +48,9 @@ QUICK = Sizes(article_rays=20_000, throughput_rays=20_000, throughput_repeats=1,
               cost_res=32, cost_spp=1, diff_res=32, diff_spp=4, stability_rays=2_000)
 
 
-def project_scenes(scene_dir: Path = SCENE_DIR) -> list[Path]:
-    return sorted(scene_dir.glob("*.xml"))
-
-
-def find_scene(kind: str, scene_dir: Path = SCENE_DIR) -> Path | None:
+def find_scene(kind: str, folder: Path | None = None) -> Path | None:
     """The Cornell box ('cornell') or the bunny-alone scene ('bunny') by file name."""
-    scenes = project_scenes(scene_dir)
+    scenes = project_scenes() if folder is None else sorted(Path(folder).glob("*.xml"))
     if kind == "cornell":
         hits = [p for p in scenes if _is_cornell(p)]
     elif kind == "bunny":

@@ -1,146 +1,22 @@
 """bbh.BBH: the Python face of the C++ core (build on construction, trace batches of rays)."""
 from __future__ import annotations
 
-import sys
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from . import _core
+from .arrays import on_cuda_device, range_args, ray_components
+from .hits import Hits
+from .names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS, traversal_id
 from .validation import as_mesh_arrays
 
-TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4}
-BUILDERS = ("median", "sah")
+__all__ = ["BBH", "Hits", "brute_force", "TRAVERSALS", "BUILDERS", "SCENE_BUILDER", "SCENE_TRAVERSAL",
+           "DEFAULT_LEAF_SIZE", "DEFAULT_SAH_TRAVERSAL_COST", "traversal_id"]
+
 # median 1: the article's baseline counts (bench --table). sah: leaves of up to 8 and a node
 # visit priced at 4 triangle tests, because the wide traversal tests four triangles in one SIMD
-# step; the fastest of leaf sizes 2-16 x costs 0.5-8 on all three meshes (README, issue 7).
+# step; the fastest of leaf sizes 2-16 x costs 0.5-8 on all three meshes (README).
 DEFAULT_LEAF_SIZE = {"median": 1, "sah": 8}
 DEFAULT_SAH_TRAVERSAL_COST = 4.0
-# What scenes (the Mitsuba plugin, its CLI and experiments) use unless told otherwise: the
-# fastest configuration measured by `bbh bench --throughput`, not the article's.
-SCENE_BUILDER = "sah"
-SCENE_TRAVERSAL = "wide"
-
-
-@dataclass
-class Hits:
-    """Per-ray results: t (inf on a miss), prim (-1 on a miss), barycentrics u, v
-    (p = (1-u-v) p0 + u p1 + v p2), and with counters the per-ray box and triangle tests."""
-    t: np.ndarray
-    prim: np.ndarray
-    u: np.ndarray
-    v: np.ndarray
-    box_tests: np.ndarray | None = None
-    tri_tests: np.ndarray | None = None
-    totals: dict = field(default_factory=dict)
-
-    @property
-    def hit(self) -> np.ndarray:
-        return self.prim >= 0
-
-    def __len__(self) -> int:
-        return len(self.t)
-
-
-def traversal_id(name: str) -> int:
-    try:
-        return TRAVERSALS[name]
-    except KeyError:
-        raise ValueError(f"unknown traversal '{name}' (expected one of {', '.join(TRAVERSALS)})") from None
-
-
-def _components(a, name: str):
-    """Three 1-D float32 views (x, y, z) of a ray array without copying where possible.
-
-    Accepts NumPy-like (N, 3) arrays and Dr.Jit 3-vectors (Array3f / Point3f / Vector3f,
-    whose x, y, z are separate buffers exported through DLPack).
-    """
-    if _is_drjit_vector(a):
-        return tuple(_drjit_component(c) for c in (a.x, a.y, a.z))
-    arr = np.asarray(a)
-    if arr.ndim != 2 or arr.shape[1] != 3:
-        raise ValueError(f"{name} must have shape (N, 3), got {arr.shape}")
-    if arr.dtype != np.float32:
-        if not np.issubdtype(arr.dtype, np.floating):
-            raise ValueError(f"{name} must be floating point, got dtype {arr.dtype}")
-        arr = arr.astype(np.float32)
-    return arr[:, 0], arr[:, 1], arr[:, 2]
-
-
-def _ray_components(origins, directions):
-    """Origin and direction components with a common length; Dr.Jit literals (size 1, e.g. a
-    pinhole camera's origin) are broadcast with stride 0, not copied."""
-    o = _components(origins, "origins")
-    d = _components(directions, "directions")
-    n = max(len(c) for c in o + d)
-    comps = []
-    for name, group in (("origins", o), ("directions", d)):
-        for c in group:
-            if len(c) == 1 and n != 1:
-                c = np.broadcast_to(c, (n,))
-            elif len(c) != n:
-                raise ValueError(f"{name} has {len(c)} rays but the other ray array has {n}")
-            comps.append(c)
-    return tuple(comps[:3]), tuple(comps[3:]), n
-
-
-def _is_drjit(a) -> bool:
-    """Dr.Jit arrays, including Mitsuba's aliases (mitsuba.Point3f is a Dr.Jit type)."""
-    dr = sys.modules.get("drjit")
-    return dr is not None and dr.is_array_v(a)
-
-
-def _is_drjit_vector(a) -> bool:
-    if not _is_drjit(a):
-        return False
-    import drjit as dr
-
-    return dr.size_v(a) == 3 and dr.depth_v(a) == 2
-
-
-def _on_cuda_device(a) -> bool:
-    """True for arrays that live on a CUDA device (DLPack device type 2 = kDLCUDA, 13 = managed)."""
-    if _is_drjit_vector(a):
-        a = a.x
-    dev = getattr(a, "__dlpack_device__", None)
-    if dev is None or isinstance(a, np.ndarray):
-        return False
-    try:
-        return dev()[0] in (2, 13)
-    except Exception:
-        return False
-
-
-def _drjit_component(c):
-    import drjit as dr
-
-    dr.eval(c)
-    if dr.type_v(c) != dr.VarType.Float32 or dr.depth_v(c) != 1:
-        raise ValueError(f"Dr.Jit ray components must be float32, got {type(c).__name__}")
-    return np.from_dlpack(c)
-
-
-def _scalar_or_array(x, n: int, name: str):
-    if x is None:
-        return None
-    if np.isscalar(x):
-        return float(x)
-    if _is_drjit(x):
-        arr = _drjit_component(x)
-    else:
-        arr = np.asarray(x, dtype=np.float32)
-    if arr.shape == (1,) and n != 1:
-        return float(arr[0])  # a Dr.Jit literal broadcast over all rays
-    if arr.shape != (n,):
-        raise ValueError(f"{name} must be a scalar or have shape ({n},), got {arr.shape}")
-    return arr
-
-
-def _range_args(tmin, tmax, n: int) -> tuple:
-    """The core's (tmin array | None, tmax array | None, tmin scalar, tmax scalar) arguments."""
-    lo, hi = _scalar_or_array(tmin, n, "tmin"), _scalar_or_array(tmax, n, "tmax")
-    return (lo if isinstance(lo, np.ndarray) else None, hi if isinstance(hi, np.ndarray) else None,
-            lo if isinstance(lo, float) else 0.0, hi if isinstance(hi, float) else float("inf"))
 
 
 class BBH:
@@ -191,12 +67,12 @@ class BBH:
         found in range is returned (shadow rays), not necessarily the closest.
         """
         tid = traversal_id(traversal)
-        if _on_cuda_device(origins) or _on_cuda_device(directions):
+        if on_cuda_device(origins) or on_cuda_device(directions):
             from . import cuda
 
             return cuda.trace(self, origins, directions, tmin, tmax, traversal=traversal, counters=counters,
                               robust=robust, any_hit=any_hit)
-        o, d, n = _ray_components(origins, directions)
+        o, d, n = ray_components(origins, directions)
         t = np.empty(n, np.float32)
         u = np.empty(n, np.float32)
         v = np.empty(n, np.float32)
@@ -205,7 +81,7 @@ class BBH:
         tri = np.zeros(n, np.uint32) if counters else None
         totals = _core.trace(
             self._tree, *o, *d,
-            *_range_args(tmin, tmax, n),
+            *range_args(tmin, tmax, n),
             t, u, v, prim, box, tri, tid, bool(any_hit), bool(robust), bool(counters), _threads(threads))
         return Hits(t, prim, u, v, box, tri, totals)
 
@@ -227,8 +103,8 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     """Reference: every ray against every triangle. precision='float64' intersects the
     float32 inputs in double precision (watertight), the yardstick for error measurement."""
     vs, fs = as_mesh_arrays(vertices, faces)
-    o, d, n = _ray_components(origins, directions)
-    args = _range_args(tmin, tmax, n)
+    o, d, n = ray_components(origins, directions)
+    args = range_args(tmin, tmax, n)
     dtype = {"float32": np.float32, "float64": np.float64}.get(precision)
     if dtype is None:
         raise ValueError(f"precision must be 'float32' or 'float64', got '{precision}'")

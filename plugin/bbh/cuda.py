@@ -15,12 +15,14 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import numbers
 import os
 import sys
 from collections.abc import Mapping
 
 from . import _core
+from .arrays import is_drjit, on_cuda_device, split_range
+from .hits import Hits
+from .names import traversal_id
 
 _TOTAL_KEYS = ("rays", "hits", "box_tests", "tri_tests")
 
@@ -44,9 +46,7 @@ def available() -> tuple[bool, str]:
 
 def _library(a) -> str:
     """Which array library a CUDA array belongs to: 'drjit', 'torch' or 'cupy'."""
-    from .core import _is_drjit
-
-    if _is_drjit(a):
+    if is_drjit(a):
         return "drjit"
     module = type(a).__module__.split(".")[0]
     if module in ("torch", "cupy"):
@@ -256,20 +256,6 @@ def device_tree(bvh, device: int, traversal_id: int):
     return tree
 
 
-def _scalar_or_per_ray(x, adapter, n, name):
-    """(array or None, scalar default) for tmin/tmax; size-1 arrays are broadcast scalars."""
-    if x is None:
-        return None, None
-    if isinstance(x, numbers.Real):  # Python and NumPy scalars
-        return None, float(x)
-    arr = adapter.per_ray(x, name)
-    if len(arr) == 1 and n != 1:
-        return arr, None  # broadcast with stride 0 on the device, no read-back
-    if len(arr) != n:
-        raise ValueError(f"{name} must be a scalar or have {n} entries, got {len(arr)}")
-    return arr, None
-
-
 def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur", counters: bool = False,
           robust: bool = False, any_hit: bool = False, sync: bool = False):
     """bvh.trace for CUDA arrays (called by BBH.trace); returns Hits of device arrays.
@@ -277,13 +263,11 @@ def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirh
     sync=True waits for the kernel before returning (for timing); otherwise the results are
     ordered on the rays' stream as described in the module docstring.
     """
-    from .core import Hits, _on_cuda_device, traversal_id
-
     ok, why = available()
     if not ok:
         raise ValueError(f"the rays are CUDA arrays but the GPU path cannot run: {why}")
     tid = traversal_id(traversal)
-    if not (_on_cuda_device(origins) and _on_cuda_device(directions)):
+    if not (on_cuda_device(origins) and on_cuda_device(directions)):
         raise ValueError("origins and directions must both be CUDA arrays (or both host arrays)")
     lib_o, lib_d = _library(origins), _library(directions)
     if lib_o != lib_d:
@@ -295,8 +279,9 @@ def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirh
     for c in o + d:
         if len(c) not in (1, n):
             raise ValueError(f"ray arrays disagree in length: {len(c)} vs {n} rays")
-    tmin_a, tmin_s = _scalar_or_per_ray(tmin, adapter, n, "tmin")
-    tmax_a, tmax_s = _scalar_or_per_ray(tmax, adapter, n, "tmax")
+    # Size-1 arrays stay arrays: broadcast with stride 0 on the device, no read-back.
+    tmin_a, tmin_s = split_range(tmin, n, "tmin", 0.0, adapter.per_ray, keep_single=True)
+    tmax_a, tmax_s = split_range(tmax, n, "tmax", float("inf"), adapter.per_ray, keep_single=True)
 
     device = _device_id(o[0])
     tree = device_tree(bvh, device, tid)
@@ -312,7 +297,7 @@ def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirh
         dr.sync_thread()
         stream, sync = 0, True
     _core.cuda_trace(tree, n, *o, *d, tmin_a, tmax_a,
-                     0.0 if tmin_s is None else tmin_s, float("inf") if tmax_s is None else tmax_s,
+                     tmin_s, tmax_s,
                      t, u, v, prim, box, tri, totals, tid, bool(any_hit), bool(robust), bool(counters), stream)
     if sync:
         _core.cuda_synchronize(device, stream)

@@ -1,12 +1,14 @@
 """Meshes: loading from files (trimesh), the generated icosahedron, and the article's three."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
-MESH_DIR_ENV = "BBH_MESH_DIR"
+from .data import MESH_DIR_ENV, mesh_dir, missing_mesh_message
+
+__all__ = ["ARTICLE_MESHES", "MESH_DIR_ENV", "mesh_dir", "load_mesh", "icosahedron", "named_mesh",
+           "bounding_sphere"]
 
 # name -> (file in the mesh folder, label in the article's tables); None file: generated.
 ARTICLE_MESHES = {
@@ -14,14 +16,6 @@ ARTICLE_MESHES = {
     "suzanne": ("suzanne.obj", "Monkey"),
     "ico": (None, "Ico"),
 }
-
-
-def mesh_dir() -> Path:
-    """Where named meshes live: $BBH_MESH_DIR, else scenes/meshes of the source tree."""
-    env = os.environ.get(MESH_DIR_ENV)
-    if env:
-        return Path(env)
-    return Path(__file__).resolve().parents[2] / "scenes" / "meshes"
 
 
 def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
@@ -64,9 +58,7 @@ def named_mesh(name: str) -> tuple[np.ndarray, np.ndarray]:
         return icosahedron()
     path = mesh_dir() / filename
     if not path.is_file():
-        raise FileNotFoundError(
-            f"{path} is missing: copy the project meshes there (cp ../shared/meshes/* scenes/meshes/) "
-            f"or point {MESH_DIR_ENV} at a folder holding {filename}")
+        raise FileNotFoundError(missing_mesh_message(filename))
     return load_mesh(path)
 
 

@@ -28,7 +28,7 @@ def flatten(obj, prefix: str = "") -> list[tuple[str, object]]:
 
 def run(ctx) -> dict:
     try:
-        from comparisons.scene_diff import diff_scene
+        from bbh.comparisons.scene_diff import diff_scene
     except ImportError as e:
         return m.section(ID, TITLE, [m.unavailable(f"comparisons.scene_diff does not import ({e})")])
     scenes = project_scenes()

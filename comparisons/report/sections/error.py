@@ -23,7 +23,7 @@ def run(ctx) -> dict:
 
 
 def _accuracy(ctx):
-    from comparisons.accuracy import WRONG_SURFACE_REL_T, accuracy, variant_count
+    from bbh.comparisons.accuracy import WRONG_SURFACE_REL_T, accuracy, variant_count
 
     rows = []
     sizes = ctx.sizes
@@ -92,7 +92,7 @@ def _plot_accuracy(ctx, rows) -> str:
 def _convergence(ctx):
     try:
         import bbh.mitsuba.render  # noqa: F401
-        from comparisons.convergence import RENDERERS, REL_MSE_EPS, convergence, render_count
+        from bbh.comparisons.convergence import RENDERERS, REL_MSE_EPS, convergence, render_count
     except ImportError as e:
         return [m.unavailable(f"image error curves: the Mitsuba plugin's renderer does not import ({e})")], None
     sizes = ctx.sizes

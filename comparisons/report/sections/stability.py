@@ -1,5 +1,5 @@
 """Section 6: stability. The `bbh stability` suite (stiff and extreme cases against the float64
-reference), shown as the suite formats it (`bbh.stability.format_markdown`), its tables parsed
+reference), shown as the suite formats it (`bbh.comparisons.stability.format_markdown`), its tables parsed
 into the report's table blocks so HTML, Markdown and results.json hold the same cells."""
 from __future__ import annotations
 
@@ -47,9 +47,9 @@ def split_markdown(md: str) -> list[tuple[str, object]]:
 
 def run(ctx) -> dict:
     try:
-        from bbh.stability import format_markdown, run_suite
+        from bbh.comparisons.stability import format_markdown, run_suite
     except ImportError as e:
-        return m.section(ID, TITLE, [m.unavailable(f"bbh.stability does not import yet ({e})")])
+        return m.section(ID, TITLE, [m.unavailable(f"bbh.comparisons.stability does not import yet ({e})")])
     rays = ctx.sizes.stability_rays
     results = run_suite(rays_per_case=rays, progress=ctx.progress)
     blocks = [m.command(f"bbh stability --json  (here with {rays:,} rays per case)")]

@@ -8,7 +8,7 @@ import numpy as np
 
 from .. import model as m
 from ..gpu import load_gpu_rows
-from ..settings import DEFAULT_GPU_JSON
+from ..settings import default_gpu_json
 
 ID, TITLE = "throughput", "2. Throughput against the peers"
 PEER_LABELS = {"mitsuba-llvm": "Mitsuba llvm ray_intersect_preliminary (Embree)", "embreex": "embreex (Embree, 1 thread)",
@@ -19,7 +19,7 @@ def _warp_status() -> str | None:
     """None when the Warp peer can run, else why not."""
     if importlib.util.find_spec("warp") is None:
         return "NVIDIA Warp CPU row: warp-lang is not installed (optional extra: pip install -e '.[warp]')"
-    if importlib.util.find_spec("comparisons.peers.warp_peer") is None:
+    if importlib.util.find_spec("bbh.comparisons.peers.warp_peer") is None:
         return "NVIDIA Warp CPU row: the adapter comparisons/peers/warp_peer.py does not exist yet"
     return None
 
@@ -28,7 +28,7 @@ def run(ctx) -> dict:
     import bbh
     from bbh.meshes import ARTICLE_MESHES
 
-    from comparisons.throughput import ratio_to, throughput
+    from bbh.comparisons.throughput import ratio_to, throughput
 
     rays, repeats = ctx.sizes.throughput_rays, ctx.sizes.throughput_repeats
     configs = [(b, None, t) for b in bbh.BUILDERS for t in bbh.TRAVERSALS]
@@ -71,10 +71,11 @@ def run(ctx) -> dict:
 
 def _gpu_section(ctx):
     blocks = [m.subheading("GPU")]
-    path = ctx.gpu_json or (DEFAULT_GPU_JSON if DEFAULT_GPU_JSON.is_file() else None)
+    default = default_gpu_json()
+    path = ctx.gpu_json or (default if default is not None and default.is_file() else None)
     if path is None:
-        blocks.append(m.unavailable(f"GPU rows: no GPU check JSON (pass --gpu-json PATH, or put the file "
-                                    f"`scripts/gpu_check.sh --out DIR` writes at {DEFAULT_GPU_JSON.relative_to(DEFAULT_GPU_JSON.parents[2])})"))
+        blocks.append(m.unavailable("GPU rows: no GPU check JSON (pass --gpu-json PATH, or, in a source checkout, "
+                                    "put the file `scripts/gpu_check.sh --out DIR` writes at report/gpu/gpu_check.json)"))
         return blocks, None
     try:
         rows = load_gpu_rows(path)

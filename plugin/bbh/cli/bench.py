@@ -123,7 +123,7 @@ def run_table(args) -> int:
 def run_throughput(args) -> int:
     from tqdm import tqdm
 
-    from comparisons.throughput import ratio_to, throughput
+    from bbh.comparisons.throughput import ratio_to, throughput
 
     builders = _builders(args)
     # --robust adds a watertight row beside every fast one (its cost, measured side by side)

@@ -41,7 +41,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
-    from comparisons.scene_diff import diff_scene
+    from bbh.comparisons.scene_diff import diff_scene
     from .output import emit_json as _emit
 
     if args.res < 8 or args.spp < 1 or args.replicates < 2 or args.random_rays < 1:

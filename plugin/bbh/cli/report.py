@@ -51,7 +51,7 @@ def _stdout_to_stderr(active: bool):
 
 
 def run(args) -> int:
-    from comparisons.report import build_report
+    from bbh.comparisons.report import build_report
 
     sections = [s.strip() for s in args.sections.split(",") if s.strip()] if args.sections else None
     argv = ["report"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "report" else None

@@ -8,7 +8,7 @@ from .output import emit_json
 
 
 def register(sub) -> None:
-    from ..stability import ALL_TRACERS, CASES, DEFAULT_RAYS
+    from ..comparisons.stability import ALL_TRACERS, CASES, DEFAULT_RAYS
 
     case_help = "; ".join(f"{name}: {c.title.split(' ', 1)[1]}" for name, c in CASES.items())
     p = sub.add_parser(
@@ -33,7 +33,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from ..stability import format_human, format_markdown, run_suite
+    from ..comparisons.stability import format_human, format_markdown, run_suite
 
     tracers = args.tracers.split(",") if args.tracers else None
     # The bar goes to stderr: with --json it shows only on a terminal, stdout stays pure JSON.

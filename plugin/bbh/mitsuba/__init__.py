@@ -10,8 +10,7 @@ configure_llvm()
 import mitsuba as _mi  # noqa: E402
 
 from .integrators import INTEGRATOR_NAMES, register as _register  # noqa: E402
-
-DEFAULT_VARIANT = "llvm_ad_rgb"
+from .variants import DEFAULT_VARIANT, use_variant  # noqa: E402
 
 
 def register() -> bool:
@@ -29,4 +28,4 @@ if _mi.variant() is None:
 register()
 _mi.detail.add_variant_callback(_on_variant_change)
 
-__all__ = ["INTEGRATOR_NAMES", "register", "DEFAULT_VARIANT"]
+__all__ = ["INTEGRATOR_NAMES", "register", "DEFAULT_VARIANT", "use_variant"]

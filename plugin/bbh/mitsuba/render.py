@@ -14,12 +14,15 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import SCENE_BUILDER, SCENE_TRAVERSAL
+from ..data import mesh_dir, missing_mesh_message, scene_dir
+from ..names import ACCELS, BUILDERS, INTEGRATORS as BBH_INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..names import TWINS, check_name
 from .scene_parts import scene_pieces
+from .variants import use_variant
 
-# The scene's integrator -> its twin; parameters copied over.
-TWINS = {"path": "bbh_path", "direct": "bbh_direct", "depth": "bbh_depth", "aov": "bbh_aov"}
-BBH_INTEGRATORS = ("bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost")
+# A scene file's meshes/<file> that is not beside the scene is looked up in the mesh folder
+# (bbh.data.mesh_dir: bbh --meshes DIR or $BBH_MESH_DIR), its assets/<file> in the project scenes.
+MESH_PREFIX = "meshes"
 # Mitsuba's <integer>/<float>/<boolean>/<string> elements and how to read their values.
 _PARAM_TAGS = {"integer": int, "float": float, "boolean": lambda s: s.strip().lower() == "true", "string": str}
 # Parameters of a Mitsuba integrator that mean the same for its twin.
@@ -44,22 +47,7 @@ class RenderResult:
 
 
 def _mitsuba(variant: str):
-    from .._llvm import configure_llvm
-
-    configure_llvm()
-    import mitsuba as mi
-
-    if variant.startswith("scalar"):
-        raise ValueError(f"variant '{variant}': the BBH traces batches of rays; a scalar variant traces one ray "
-                         "at a time and cannot call it. Use llvm_ad_rgb (or another llvm_/cuda_ variant)")
-    if variant not in mi.variants():
-        raise ValueError(f"unknown Mitsuba variant '{variant}' (available: {', '.join(mi.variants())})")
-    if mi.variant() != variant:
-        mi.set_variant(variant)
-    from . import register
-
-    register()
-    return mi
+    return use_variant(variant)
 
 
 def _xml_defaults(root) -> dict:
@@ -104,6 +92,7 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None):
             raise ValueError(f"{path}: --res needs a film sized by $res (<integer name=\"width\" value=\"$res\"/>)")
         params["res"] = str(int(res))
     _check_meshes_exist(path, params)
+    _add_search_paths(mi)
     scene = mi.load_file(str(path), **params)
     scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
     return mi, scene
@@ -119,12 +108,57 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
     for shape in root.iter("shape"):
         for s in shape.findall("string"):
             if s.get("name") == "filename":
-                f = path.parent / _resolve(s.get("value", ""), values)
-                if not f.is_file():
-                    hint = (" (project meshes: cp ../shared/meshes/* scenes/meshes/, see scenes/meshes/README.md)"
-                            if "meshes" in f.parts else "")
+                rel = _resolve(s.get("value", ""), values)
+                if find_scene_file(path, rel) is None:
+                    f = path.parent / rel
+                    hint = ""
+                    if Path(rel).parts[:1] == (MESH_PREFIX,):
+                        hint = f" (nor {mesh_dir() / Path(*Path(rel).parts[1:])}): " + \
+                            missing_mesh_message(Path(rel).name)
                     raise FileNotFoundError(f"{path}: shape '{shape.get('id', shape.get('type'))}' refers to "
                                             f"missing mesh file {f}{hint}")
+
+
+def find_scene_file(scene_path: Path, rel: str) -> Path | None:
+    """Where Mitsuba will find a file the scene names: beside the scene, else a meshes/... file in
+    the mesh folder and any other in the project scenes' folder; None if nowhere."""
+    rel_path = Path(rel)
+    candidates = [Path(scene_path).parent / rel_path]
+    if not rel_path.is_absolute():
+        if rel_path.parts[:1] == (MESH_PREFIX,):
+            candidates.append(mesh_dir().joinpath(*rel_path.parts[1:]))
+        else:
+            candidates.append(scene_dir() / rel_path)
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def _mesh_root() -> Path:
+    """A folder holding meshes/ = the mesh folder (a link in a temporary folder where the mesh
+    folder has another name), for Mitsuba's file resolver."""
+    folder = mesh_dir().resolve()
+    if folder.name == MESH_PREFIX:
+        return folder.parent
+    import hashlib
+    import tempfile
+
+    root = Path(tempfile.gettempdir()) / f"bbh-mesh-root-{hashlib.sha1(str(folder).encode()).hexdigest()[:12]}"
+    link = root / MESH_PREFIX
+    if not (link.is_symlink() and link.resolve() == folder):
+        root.mkdir(parents=True, exist_ok=True)
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.symlink_to(folder, target_is_directory=True)
+    return root
+
+
+def _add_search_paths(mi) -> None:
+    """Appends the mesh folder's root and the project scenes' folder to Mitsuba's file resolver
+    (after the scene's own folder, which load_file puts first)."""
+    fr = mi.file_resolver()
+    present = {str(fr[i]) for i in range(len(fr))}
+    for folder in (_mesh_root(), scene_dir()):
+        if str(folder) not in present and folder.is_dir():
+            fr.append(str(folder))
 
 
 def make_integrator(mi, name: str, params: dict, accel="bbh", traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER,
@@ -201,15 +235,10 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
         if name in ("bbh_direct", "direct"):
             params = {k: v for k, v in own_params.items() if k in ("emitter_samples", "bsdf_samples",
                                                                    "shading_samples", "hide_emitters")}
-    from ..core import BUILDERS, TRAVERSALS
-
     # Checked here: errors raised inside an integrator's constructor reach us wrapped by Mitsuba.
-    if accel not in ("bbh", "mitsuba"):
-        raise ValueError(f"unknown accel '{accel}' (expected 'bbh' or 'mitsuba')")
-    if traversal not in TRAVERSALS:
-        raise ValueError(f"unknown traversal '{traversal}' (expected one of {', '.join(TRAVERSALS)})")
-    if builder not in BUILDERS:
-        raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
+    check_name("accel", accel, ACCELS)
+    check_name("traversal", traversal, TRAVERSALS)
+    check_name("builder", builder, BUILDERS)
     if name == "bbh_cost" and accel != "bbh":
         raise ValueError("bbh_cost counts the BBH's own box and triangle tests: it needs accel='bbh'")
     integ = make_integrator(mi, name, params, accel, traversal, builder, robust)

@@ -2,10 +2,11 @@
 integrators are per-variant classes too, so ours are re-defined whenever the variant changes)."""
 from __future__ import annotations
 
+from ...names import INTEGRATORS
 from . import aov, base, cost, depth, direct, path
 
-MODULES = {"bbh_path": path, "bbh_direct": direct, "bbh_depth": depth, "bbh_aov": aov, "bbh_cost": cost}
-INTEGRATOR_NAMES = tuple(MODULES)
+MODULES = dict(zip(INTEGRATORS, (path, direct, depth, aov, cost)))
+INTEGRATOR_NAMES = INTEGRATORS
 
 _classes: dict[str, dict] = {}  # variant -> {name: class}
 

@@ -8,19 +8,10 @@ from __future__ import annotations
 
 import time
 
-ACCELS = ("bbh", "mitsuba")
-
-
-def mis_weight(dr, pdf_a, pdf_b):
-    """Power heuristic, as Mitsuba's path and direct integrators use it (0 where undefined)."""
-    a2, b2 = pdf_a * pdf_a, pdf_b * pdf_b
-    w = a2 / (a2 + b2)
-    return dr.select(dr.isfinite(w), w, 0.0)
+from ...names import ACCELS, BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 
 
 def read_common_params(props) -> dict:
-    from ...core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
-
     accel = props.get("accel", "bbh")
     traversal = props.get("traversal", SCENE_TRAVERSAL)
     builder = props.get("builder", SCENE_BUILDER)

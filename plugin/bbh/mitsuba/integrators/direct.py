@@ -2,11 +2,11 @@
 Mitsuba's `direct` integrator (parameters emitter_samples, bsdf_samples, hide_emitters)."""
 from __future__ import annotations
 
-from .base import mis_weight
-
 
 def define(mi, Base):
     import drjit as dr
+
+    mis_weight = mi.ad.integrators.common.mis_weight  # the power heuristic of Mitsuba's own integrators
 
     class BBHDirectIntegrator(Base):
         plugin_name = "bbh_direct"
@@ -47,7 +47,7 @@ def define(mi, Base):
                     wo = si.to_local(ds.d)
                     bsdf_val, bsdf_pdf = bsdf.eval_pdf(ctx, si, wo, act)
                     mis = dr.select(ds.delta, 1.0,
-                                    mis_weight(dr, ds.pdf * self.frac_lum, bsdf_pdf * self.frac_bsdf))
+                                    mis_weight(ds.pdf * self.frac_lum, bsdf_pdf * self.frac_bsdf))
                     contribution = dr.select(act, em_val * bsdf_val * mis / self.emitter_samples, 0.0)
                     shadows.append((self.masked(si.spawn_ray_to(ds.p), act), contribution))
 
@@ -72,7 +72,7 @@ def define(mi, Base):
                 em_val = emitter.eval(si_b, act_b)
                 ds = mi.DirectionSample3f(scene, si_b, it)
                 em_pdf = dr.select(delta, 0.0, scene.pdf_emitter_direction(it, ds, act_b & ~delta))
-                w = mis_weight(dr, pdf * self.frac_bsdf, em_pdf * self.frac_lum) / self.bsdf_samples
+                w = mis_weight(pdf * self.frac_bsdf, em_pdf * self.frac_lum) / self.bsdf_samples
                 L = dr.select(act_b, L + bsdf_val * em_val * w, L)
             return L, alpha, []
 

@@ -3,12 +3,13 @@ own `path` integrator step by step (same parameters, same random numbers in the 
 with every ray traced by the chosen accel between Dr.Jit evaluations."""
 from __future__ import annotations
 
-from .base import mis_weight
 from .wavefront import Wavefront
 
 
 def define(mi, Base):
     import drjit as dr
+
+    mis_weight = mi.ad.integrators.common.mis_weight  # the power heuristic of Mitsuba's own integrators
 
     class BBHPathIntegrator(Base):
         """Parameters as Mitsuba's path: max_depth (-1: infinite), rr_depth, hide_emitters."""
@@ -61,7 +62,7 @@ def define(mi, Base):
                     ds = mi.DirectionSample3f(scene, si, prev_it)
                     em_pdf = dr.select(prev_delta, 0.0, scene.pdf_emitter_direction(prev_it, ds, ~prev_delta))
                     emitted = ds.emitter.eval(si, active & (prev_pdf > 0))
-                    L = dr.select(active, dr.fma(beta, emitted * mis_weight(dr, prev_pdf, em_pdf), L), L)
+                    L = dr.select(active, dr.fma(beta, emitted * mis_weight(prev_pdf, em_pdf), L), L)
 
                 if depth + 1 >= self.max_depth:
                     active = mi.Bool(False)
@@ -83,7 +84,7 @@ def define(mi, Base):
                 bsdf_val, bsdf_pdf, bs, bsdf_weight = bsdf.eval_pdf_sample(ctx, si, wo, s1, s2, active_next)
 
                 if nee:
-                    mis_em = dr.select(ds_em.delta, 1.0, mis_weight(dr, ds_em.pdf, bsdf_pdf))
+                    mis_em = dr.select(ds_em.delta, 1.0, mis_weight(ds_em.pdf, bsdf_pdf))
                     contribution = dr.select(active_em, beta * bsdf_val * em_weight * mis_em, 0.0)
                     shadow = (self.masked(si.spawn_ray_to(ds_em.p), active_em), contribution)
 

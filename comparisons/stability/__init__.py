@@ -1,4 +1,4 @@
-"""bbh.stability: numerical stability cases run through ours (fast, robust), Mitsuba llvm
+"""bbh.comparisons.stability: numerical stability cases run through ours (fast, robust), Mitsuba llvm
 (Embree fast, robust) and embreex, scored against the float64 brute-force reference.
 
 run_suite(...) -> dict (what `bbh stability --json` prints); format_markdown(results) -> str.

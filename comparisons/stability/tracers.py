@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..core import BBH, TRAVERSALS, Hits, brute_force
+from bbh.core import BBH, TRAVERSALS, Hits, brute_force
 
 OURS = ("bbh-fast", "bbh-robust")
 PEERS = ("mitsuba-llvm", "mitsuba-llvm-robust", "embreex", "embreex-fast")
@@ -59,7 +59,7 @@ def make_tracer(name: str, vertices, faces, builder=("median", {})):
     if name in OURS:
         return OursTracer(vertices, faces, robust=name == "bbh-robust", builder=builder)
     if name.startswith("mitsuba"):
-        from comparisons.peers.mitsuba_native import MitsubaNativePeer
+        from bbh.comparisons.peers.mitsuba_native import MitsubaNativePeer
 
         return MitsubaNativePeer(vertices, faces, robust=name.endswith("robust"))
     if name == "embreex":

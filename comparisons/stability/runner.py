@@ -5,7 +5,7 @@ import time
 
 import numpy as np
 
-from ..core import TRAVERSALS, brute_force
+from bbh.core import TRAVERSALS, brute_force
 from . import metrics
 from .cases import CASES
 from .tracers import ALL_TRACERS, OURS, brute_force_mismatches, make_tracer

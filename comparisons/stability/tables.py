@@ -66,7 +66,7 @@ def format_markdown(results: dict) -> str:
 
 
 def format_human(results: dict) -> str:
-    from ..cli.output import format_table
+    from bbh.output import format_table
 
     title = (f"bbh stability: {results['rays_per_case']:,} rays per case, seed {results['seed']}, "
              f"against the float64 brute-force reference")
