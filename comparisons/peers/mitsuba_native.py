@@ -5,18 +5,16 @@ import time
 
 import numpy as np
 
-from bbh.core import Hits
+from bbh.hits import Hits
+
+from .ray_range import from_origin, offset_rays
 
 
 def mitsuba_module(variant: str = "llvm_ad_rgb"):
-    from bbh._llvm import configure_llvm
+    """Mitsuba with `variant` selected (bbh.mitsuba's one variant setup)."""
+    from bbh.mitsuba.variants import use_variant
 
-    configure_llvm()
-    import mitsuba as mi
-
-    if mi.variant() != variant:
-        mi.set_variant(variant)
-    return mi
+    return use_variant(variant)
 
 
 def mesh_from_arrays(mi, vertices, faces, name: str = "mesh"):
@@ -72,23 +70,14 @@ class MitsubaNativePeer:
 
         tmax becomes the ray's maxt. Mitsuba 3 rays have no minimum distance, so a tmin is
         applied as Mitsuba's own spawned rays do it: the origin moves to o + tmin d (float32)
-        and the reported t is measured from the original origin again."""
-        o = np.asarray(origins, np.float32)
-        d = np.asarray(directions, np.float32)
-        n = len(o)
-        t0 = None if tmin is None else np.broadcast_to(np.asarray(tmin, np.float32), (n,))
-        if t0 is not None:
-            with np.errstate(invalid="ignore"):  # NaN/inf rays stay NaN: Mitsuba misses them
-                o = (o + t0[:, None] * d).astype(np.float32)
+        and the reported t is measured from the original origin again (ray_range)."""
+        o, d, t0, maxt = offset_rays(origins, directions, tmin, tmax)
         ray = self.rays(o, d)
-        if tmax is not None:
-            t1 = np.broadcast_to(np.asarray(tmax, np.float32), (n,))
-            ray.maxt = self.mi.Float(np.ascontiguousarray(t1 - t0 if t0 is not None else t1, dtype=np.float32))
+        if maxt is not None:
+            ray.maxt = self.mi.Float(maxt)
         pi = self.intersect(ray)
         t = np.array(pi.t, dtype=np.float32)
         hit = np.isfinite(t)
-        if t0 is not None:
-            t = np.where(hit, t + t0, np.inf).astype(np.float32)
         prim = np.where(hit, np.array(pi.prim_index, dtype=np.int64), -1).astype(np.int32)
         uv = np.array(pi.prim_uv, dtype=np.float32)
-        return Hits(np.where(hit, t, np.inf).astype(np.float32), prim, uv[0], uv[1])
+        return Hits(from_origin(t, hit, t0), prim, uv[0], uv[1])

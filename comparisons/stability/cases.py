@@ -102,7 +102,7 @@ def mitsuba_test10_rays() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
 
 
 def _mitsuba_test10_rays_mitsuba():
-    from bbh.comparisons.peers.mitsuba_native import mitsuba_module
+    from ..peers.mitsuba_native import mitsuba_module
 
     mi = mitsuba_module()
     import drjit as dr

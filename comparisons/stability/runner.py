@@ -14,13 +14,6 @@ DEFAULT_RAYS = 20_000
 DEFAULT_SEED = 6
 
 
-def _range_args(part):
-    """tmin/tmax for peers: None where the part uses the defaults (0, inf)."""
-    tmin = None if np.isscalar(part.tmin) and part.tmin == 0 else part.tmin
-    tmax = None if np.isscalar(part.tmax) and part.tmax == float("inf") else part.tmax
-    return tmin, tmax
-
-
 def _reference(part):
     try:
         return brute_force(part.vertices, part.faces, part.origins, part.directions, part.tmin, part.tmax,
@@ -33,10 +26,7 @@ def _run_tracer(name, part, reference) -> tuple[dict, np.ndarray]:
     start = time.perf_counter()
     try:
         tracer = make_tracer(name, part.vertices, part.faces, builder=part.builders[0])
-        if name in OURS:
-            hits = tracer.trace(part.origins, part.directions, part.tmin, part.tmax)
-        else:
-            hits = tracer.trace(part.origins, part.directions, *_range_args(part))
+        hits = tracer.trace(part.origins, part.directions, part.tmin, part.tmax)
     except ValueError as e:  # a clear error: acceptable only where the part says so
         return {"rays": part.rays, "error": str(e), "clear_error": True}, np.zeros(0)
     except Exception as e:  # noqa: BLE001 - anything else is reported, not hidden

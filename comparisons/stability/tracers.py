@@ -1,57 +1,20 @@
-"""The tracers the suite compares, behind one interface: build(part) -> traced Hits.
+"""The tracers the suite compares, behind one interface: make_tracer(name, ...).trace(origins,
+directions, tmin, tmax) -> Hits.
 
-ours fast / robust (bbh.BBH), Mitsuba llvm in Embree's fast and robust mode
-(comparisons.peers.mitsuba_native), and Embree through embreex with its default scene flags
-and with robust=False. Peers without a ray tmin get it the way their users do it: the origin
-moves to o + tmin d and t is reported from the original origin.
+ours fast / robust (bbh.BBH), and the peers of bbh.comparisons.peers: Mitsuba llvm in Embree's
+fast and robust mode, Embree through embreex with its default scene flags and with robust=False
+(the peers apply a tmin the way their users do: see peers.ray_range).
 """
 from __future__ import annotations
 
-import numpy as np
-
 from bbh.core import BBH, TRAVERSALS, Hits, brute_force
+
+from ..peers.embreex_peer import EmbreexPeer
+from ..peers.mitsuba_native import MitsubaNativePeer
 
 OURS = ("bbh-fast", "bbh-robust")
 PEERS = ("mitsuba-llvm", "mitsuba-llvm-robust", "embreex", "embreex-fast")
 ALL_TRACERS = OURS + PEERS
-
-
-def _per_ray(x, n):
-    return np.broadcast_to(np.asarray(x, np.float32), (n,))
-
-
-class EmbreexTracer:
-    """embreex with tmin/tmax. robust=None keeps EmbreeScene's default flags (measured here to
-    behave like Embree's robust mode: 0 of Mitsuba's 1,024 quad-diagonal rays leak, 178 with
-    robust=False)."""
-
-    def __init__(self, vertices, faces, robust: bool | None = None):
-        from embreex import mesh_construction, rtcore_scene
-
-        self._scene = rtcore_scene.EmbreeScene() if robust is None else rtcore_scene.EmbreeScene(robust=robust)
-        tris = np.ascontiguousarray(np.asarray(vertices, np.float32)[np.asarray(faces)], dtype=np.float32)
-        self._mesh = mesh_construction.TriangleMesh(self._scene, tris)
-
-    def trace(self, origins, directions, tmin=None, tmax=None) -> Hits:
-        o = np.ascontiguousarray(origins, dtype=np.float32)
-        d = np.ascontiguousarray(directions, dtype=np.float32)
-        n = len(o)
-        t0 = None if tmin is None else _per_ray(tmin, n)
-        if t0 is not None:
-            with np.errstate(invalid="ignore"):  # NaN/inf rays stay NaN: Embree misses them
-                o = np.ascontiguousarray(o + t0[:, None] * d, dtype=np.float32)
-        dists = None
-        if tmax is not None:
-            t1 = _per_ray(tmax, n)
-            dists = np.ascontiguousarray(t1 - t0 if t0 is not None else t1, dtype=np.float32)
-        r = self._scene.run(o, d, dists=dists, output=1)
-        prim = np.asarray(r["primID"], np.int32)
-        hit = prim >= 0
-        t = np.asarray(r["tfar"], np.float32)
-        if t0 is not None:
-            t = t + t0
-        return Hits(np.where(hit, t, np.inf).astype(np.float32), np.where(hit, prim, -1).astype(np.int32),
-                    np.asarray(r["u"], np.float32), np.asarray(r["v"], np.float32))
 
 
 def make_tracer(name: str, vertices, faces, builder=("median", {})):
@@ -59,13 +22,11 @@ def make_tracer(name: str, vertices, faces, builder=("median", {})):
     if name in OURS:
         return OursTracer(vertices, faces, robust=name == "bbh-robust", builder=builder)
     if name.startswith("mitsuba"):
-        from bbh.comparisons.peers.mitsuba_native import MitsubaNativePeer
-
         return MitsubaNativePeer(vertices, faces, robust=name.endswith("robust"))
     if name == "embreex":
-        return EmbreexTracer(vertices, faces)
+        return EmbreexPeer(vertices, faces)
     if name == "embreex-fast":
-        return EmbreexTracer(vertices, faces, robust=False)
+        return EmbreexPeer(vertices, faces, robust=False)
     raise ValueError(f"unknown tracer '{name}' (expected one of {', '.join(ALL_TRACERS)})")
 
 
