@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bbh.core import SCENE_BUILDER, SCENE_TRAVERSAL
+from bbh.names import SCENE_BUILDER, SCENE_TRAVERSAL, SHADING_INTEGRATORS
 
 from .hit_agreement import HitArrays, classify, triangle_cos
 from .image_stats import same_estimator_stats, tile_welch_test
@@ -143,7 +143,7 @@ def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, r
     common = dict(res=res, spp=spp, variant=variant, traversal=traversal, builder=builder, robust=robust,
                   defines=defines)
     out, images = {}, {}
-    for integ in ("bbh_path", "bbh_direct"):
+    for integ in SHADING_INTEGRATORS:
         a = render_file(path, integrator=integ, accel="bbh", seed=seed, **common).image
         b = render_file(path, integrator=integ, accel="mitsuba", seed=seed, **common).image
         out[f"{integ}: accel=bbh vs accel=mitsuba"] = same_estimator_stats(a, b)

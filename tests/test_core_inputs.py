@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 import bbh
-from bbh.core import _components
+from bbh.arrays import components as _components
 
 
 def test_numpy_float32_rows_are_viewed_not_copied():

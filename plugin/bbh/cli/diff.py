@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from .output import emit_json, format_table
 from .render import parse_defines
 

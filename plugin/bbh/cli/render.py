@@ -4,10 +4,10 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..names import ACCELS, BUILDERS, INTEGRATORS, NATIVE_INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from .output import emit_json, format_table
 
-INTEGRATOR_CHOICES = ["bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost", "path", "direct", "depth"]
+INTEGRATOR_CHOICES = list(INTEGRATORS) + list(NATIVE_INTEGRATORS)
 
 
 def parse_defines(items) -> dict:
@@ -46,7 +46,7 @@ def register(sub) -> None:
     add_common_render_args(p)
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
-    p.add_argument("--accel", default="bbh", choices=["bbh", "mitsuba"], help="who traces the rays")
+    p.add_argument("--accel", default="bbh", choices=list(ACCELS), help="who traces the rays")
     p.add_argument("--integrator", default=None, choices=INTEGRATOR_CHOICES,
                    help="integrator to use instead of the scene's twin (path/direct/depth: Mitsuba's native)")
     p.set_defaults(func=run)

@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from ..core import SCENE_BUILDER, SCENE_TRAVERSAL
+from ..names import ACCELS, SCENE_BUILDER, SCENE_TRAVERSAL, check_name
 from .convert import hits_to_drjit
 from .scene_parts import ScenePieces, scene_pieces
 
@@ -260,9 +260,8 @@ def _world_triangles(meshes):
 
 def make_accel(scene, mi, accel="bbh", builder=SCENE_BUILDER, traversal=SCENE_TRAVERSAL, robust=False):
     """The accel an integrator asked for; ValueError for unknown names."""
+    check_name("accel", accel, ACCELS)
     pieces = scene_pieces(scene)
     if accel == "bbh":
         return BBHSceneAccel(scene, mi, builder=builder, traversal=traversal, robust=robust, pieces=pieces)
-    if accel == "mitsuba":
-        return MitsubaSceneAccel(scene, mi, pieces=pieces)
-    raise ValueError(f"unknown accel '{accel}' (expected 'bbh' or 'mitsuba')")
+    return MitsubaSceneAccel(scene, mi, pieces=pieces)
