@@ -2,10 +2,12 @@
 DIR/index.html (self-contained), DIR/README.md and DIR/figures/*.png.
 
 results.json = {"meta": header, "sizes": ..., "summary": table, "sections": [section, ...],
-"unavailable": [...]}
-where each section is {"id", "title", "status" (ok | partial | unavailable), "blocks", "data"}
-(see model.py). A section whose producer is missing says so ("not available: <reason>") and
-never shows made-up figures.
+"unavailable": [...], "failed": [...]}
+where each section is {"id", "title", "status" (ok | partial | unavailable | failed), "blocks",
+"data"} (see model.py). A section that cannot run because an optional dependency or input is
+missing says so ("not available: <reason>") and never shows made-up figures; a section (or one
+of its renders) that fails for any other reason is reported as "failed: <error>" and listed in
+"failed", and `bbh report` exits non-zero.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ from pathlib import Path
 import bbh  # noqa: F401  (first: it points Dr.Jit at a working libLLVM before anything imports drjit)
 
 from . import machine
+from . import model as m
 from .context import FIGURE_DIR, Context
 from .model import jsonable
 from .render import render_html, render_markdown
@@ -53,13 +56,18 @@ def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: i
     with tqdm(total=len(mods), desc="report", unit="section", disable=not progress) as bar:
         for mod in mods:
             bar.set_postfix_str(mod.ID)
-            done.append(mod.run(ctx))
+            try:
+                done.append(mod.run(ctx))
+            except Exception as e:  # noqa: BLE001 - reported in the report and by the exit status
+                done.append(m.section(mod.ID, mod.TITLE, [m.error(f"{type(e).__name__}: {e}")]))
             bar.update(1)
     results = jsonable({
         "meta": meta, "sizes": ctx.sizes.to_dict(), "seed": ctx.seed,
         "summary": summary_table(done), "sections": done,
         "unavailable": [{"section": s["id"], "reason": b["text"]} for s in done for b in s["blocks"]
-                        if b["type"] == "unavailable"]})
+                        if b["type"] == "unavailable"],
+        "failed": [{"section": s["id"], "error": b["text"]} for s in done for b in s["blocks"]
+                   if b["type"] == "error"]})
     (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False))
     (out / "index.html").write_text(render_html(results, out))
     (out / "README.md").write_text(render_markdown(results))

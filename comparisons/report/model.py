@@ -1,4 +1,4 @@
-"""The report's data model: sections made of blocks (text, command, table, figure, unavailable),
+"""The report's data model: sections made of blocks (text, command, table, figure, unavailable, error),
 all plain JSON. Tables keep raw values plus a format spec per column, and the HTML and Markdown
 are rendered from exactly these, so a table can be parsed back and checked against results.json.
 """
@@ -57,10 +57,17 @@ def unavailable(reason: str) -> dict:
     return {"type": "unavailable", "text": f"not available: {reason}"}
 
 
+def error(reason: str) -> dict:
+    """A part of a section that failed (not an optional dependency missing): `bbh report` then
+    writes the rest of the report and exits non-zero."""
+    return {"type": "error", "text": f"failed: {reason}"}
+
+
 def section(section_id: str, title: str, blocks: list[dict], data=None) -> dict:
     kinds = {b["type"] for b in blocks}
     content = kinds & {"table", "figure"}
-    status = ("unavailable" if not content else "partial" if "unavailable" in kinds else "ok")
+    status = ("failed" if "error" in kinds else "unavailable" if not content
+              else "partial" if "unavailable" in kinds else "ok")
     return {"id": section_id, "title": title, "status": status, "blocks": blocks, "data": jsonable(data)}
 
 

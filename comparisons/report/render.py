@@ -59,8 +59,8 @@ def _html_block(b: dict, out_dir: Path) -> str:
         return f'<pre class="command">$ {e(b["text"])}</pre>'
     if kind == "subheading":
         return f"<h3>{e(b['text'])}</h3>"
-    if kind == "unavailable":
-        return f'<p class="unavailable">{e(b["text"])}</p>'
+    if kind in ("unavailable", "error"):
+        return f'<p class="{kind}">{e(b["text"])}</p>'
     if kind == "table":
         return _html_table(b)
     if kind == "figure":
@@ -113,7 +113,7 @@ def _md_block(b: dict) -> str:
         return f"```\n$ {b['text']}\n```"
     if kind == "subheading":
         return f"### {b['text']}"
-    if kind == "unavailable":
+    if kind in ("unavailable", "error"):
         return f"> **{b['text']}**"
     if kind == "table":
         return _md_table(b)

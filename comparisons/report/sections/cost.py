@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from bbh.names import SCENE_BUILDER
+
 from .. import model as m
 from ..settings import find_scene
 
@@ -30,14 +32,12 @@ def channel(result, name: str) -> np.ndarray:
 
 
 def run(ctx) -> dict:
-    try:
-        import bbh
-        from bbh.mitsuba.render import render_file
-    except ImportError as e:
-        return m.section(ID, TITLE, [m.unavailable(f"the Mitsuba plugin's renderer does not import ({e})")])
+    import bbh
+    from bbh.mitsuba.render import render_file
+
     scenes = {"bunny": find_scene("bunny"), "cornell": find_scene("cornell")}
     blocks = [m.text(f"`bbh_cost` at {ctx.sizes.cost_res}x{ctx.sizes.cost_res} px, {ctx.sizes.cost_spp} spp, "
-                     "builder median (the default): the per-pixel mean, over the pixel's camera rays, of box "
+                     f"builder {SCENE_BUILDER} (the scenes' default): the per-pixel mean, over the pixel's camera rays, of box "
                      "tests and triangle tests. One colour scale per scene and quantity, shared by all "
                      "traversals."),
               m.command("bbh report --sections cost" + (" --quick" if ctx.mode == "quick" else ""))]
@@ -56,9 +56,8 @@ def run(ctx) -> dict:
                                     traversal=t, seed=ctx.seed)
                     images[t] = {c: channel(r, c) for c in CHANNELS}
                     bar.update(1)
-            except Exception as e:  # a renderer still in progress: say so, keep the rest of the report
-                blocks.append(m.unavailable(f"cost heatmaps of {path.name}: rendering failed "
-                                            f"({type(e).__name__}: {e})"))
+            except Exception as e:  # noqa: BLE001 - a failure: shown, the rest of the report kept, exit non-zero
+                blocks.append(m.error(f"cost heatmaps of {path.name}: rendering failed ({type(e).__name__}: {e})"))
                 continue
             for t in traversals:
                 stats = [path.stem, t] + [f(images[t][c]) for c in CHANNELS for f in (np.mean, np.max)]

@@ -27,10 +27,8 @@ def flatten(obj, prefix: str = "") -> list[tuple[str, object]]:
 
 
 def run(ctx) -> dict:
-    try:
-        from bbh.comparisons.scene_diff import diff_scene
-    except ImportError as e:
-        return m.section(ID, TITLE, [m.unavailable(f"comparisons.scene_diff does not import ({e})")])
+    from ...scene_diff import diff_scene
+
     scenes = project_scenes()
     if not scenes:
         return m.section(ID, TITLE, [m.unavailable("no scenes in scenes/*.xml")])
@@ -45,8 +43,8 @@ def run(ctx) -> dict:
         for path in scenes:
             try:
                 r = diff_scene(str(path), Path(tmp) / path.stem, res=res, spp=spp, seed=ctx.seed)
-            except Exception as e:  # one scene failing must not hide the others
-                blocks.append(m.unavailable(f"diff of {path.name}: {type(e).__name__}: {e}"))
+            except Exception as e:  # noqa: BLE001 - one scene failing must not hide the others (exit non-zero)
+                blocks.append(m.error(f"diff of {path.name}: {type(e).__name__}: {e}"))
                 bar.update(1)
                 continue
             summary.append([path.name, bool(r.get("passed"))])

@@ -23,7 +23,7 @@ def run(ctx) -> dict:
 
 
 def _accuracy(ctx):
-    from bbh.comparisons.accuracy import WRONG_SURFACE_REL_T, accuracy, variant_count
+    from ...accuracy import WRONG_SURFACE_REL_T, accuracy, variant_count
 
     rows = []
     sizes = ctx.sizes
@@ -90,11 +90,8 @@ def _plot_accuracy(ctx, rows) -> str:
 
 
 def _convergence(ctx):
-    try:
-        import bbh.mitsuba.render  # noqa: F401
-        from bbh.comparisons.convergence import RENDERERS, REL_MSE_EPS, convergence, render_count
-    except ImportError as e:
-        return [m.unavailable(f"image error curves: the Mitsuba plugin's renderer does not import ({e})")], None
+    from ...convergence import RENDERERS, REL_MSE_EPS, convergence, render_count
+
     sizes = ctx.sizes
     scenes = {kind: find_scene(kind) for kind in ("cornell", "bunny")}
     blocks, results = [], []
@@ -119,9 +116,9 @@ def _convergence(ctx):
             try:
                 res = convergence(path, spps, sizes.convergence_res, sizes.convergence_ref_spp, ctx.seed,
                                   progress=bar)
-            except Exception as e:  # a renderer still in progress: say so, keep the rest of the report
-                blocks.append(m.unavailable(f"image error curves on {path.name}: rendering failed "
-                                            f"({type(e).__name__}: {e})"))
+            except Exception as e:  # noqa: BLE001 - a failure: shown, the rest of the report kept, exit non-zero
+                blocks.append(m.error(f"image error curves on {path.name}: rendering failed "
+                                      f"({type(e).__name__}: {e})"))
                 continue
             results.append(res)
             blocks.append(m.table(

@@ -46,10 +46,8 @@ def split_markdown(md: str) -> list[tuple[str, object]]:
 
 
 def run(ctx) -> dict:
-    try:
-        from bbh.comparisons.stability import format_markdown, run_suite
-    except ImportError as e:
-        return m.section(ID, TITLE, [m.unavailable(f"bbh.comparisons.stability does not import yet ({e})")])
+    from ...stability import format_markdown, run_suite
+
     rays = ctx.sizes.stability_rays
     results = run_suite(rays_per_case=rays, progress=ctx.progress)
     blocks = [m.command(f"bbh stability --json  (here with {rays:,} rays per case)")]

@@ -28,7 +28,7 @@ def run(ctx) -> dict:
     import bbh
     from bbh.meshes import ARTICLE_MESHES
 
-    from bbh.comparisons.throughput import ratio_to, throughput
+    from ...throughput import ratio_to, throughput
 
     rays, repeats = ctx.sizes.throughput_rays, ctx.sizes.throughput_repeats
     configs = [(b, None, t) for b in bbh.BUILDERS for t in bbh.TRAVERSALS]

@@ -17,8 +17,8 @@ def register(sub) -> None:
                     "inlined), DIR/README.md, DIR/results.json and DIR/figures/*.png. Sections: 1 the "
                     "article's tables, 2 throughput against Mitsuba/Embree/embreex (and Warp, GPU rows), "
                     "3 error against run time (hit accuracy, image convergence), 4 cost heatmaps, 5 hit "
-                    "and image diffs of every scene, 6 stability. Sections whose producer is missing say "
-                    "so. The full run takes about 15-20 minutes on 2 cores; --quick a few minutes.")
+                    "and image diffs of every scene, 6 stability. A section whose optional dependency is missing "
+                    "says so; one that fails otherwise is marked failed and the command exits 1. The full run takes about 15-20 minutes on 2 cores; --quick a few minutes.")
     p.add_argument("--quick", action="store_true", help="small sizes (tests, CI): a few minutes on 2 cores")
     p.add_argument("--out", default="report", help="output folder (default: report)")
     p.add_argument("--sections", default=None, help=f"comma-separated subset of: {SECTION_HELP} (default: all)")
@@ -61,14 +61,17 @@ def run(args) -> int:
     summary = {"out": args.out, "files": ["index.html", "README.md", "results.json"],
                "figures": [b["file"] for s in results["sections"] for b in s["blocks"] if b["type"] == "figure"],
                "sections": [{"id": s["id"], "title": s["title"], "status": s["status"]} for s in results["sections"]],
-               "unavailable": results["unavailable"]}
+               "unavailable": results["unavailable"], "failed": results["failed"]}
+    status = 1 if results["failed"] else 0  # the report is written either way; a failed section fails the run
+    for f in results["failed"]:
+        print(f"bbh report: error: [{f['section']}] {f['error']}", file=sys.stderr)
     if args.json:
         emit_json(summary)
-        return 0
+        return status
     print(format_table(["section", "status", "tables", "figures"],
                        [[s["title"], s["status"], sum(b["type"] == "table" for b in s["blocks"]),
                          sum(b["type"] == "figure" for b in s["blocks"])] for s in results["sections"]],
                        f"report written to {args.out}/ (index.html, README.md, results.json, figures/)"))
     for u in results["unavailable"]:
         print(f"  [{u['section']}] {u['reason']}")
-    return 0
+    return status
