@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import numpy as np
 
-# accel=bbh vs accel=mitsuba thresholds (the "done when")
+# accel=bbh vs accel=mitsuba thresholds (the same estimator, two tracers)
 MEAN_REL_DIFF_MAX = 1e-4
 DIFFERING_PIXELS_MAX = 1e-3       # fraction of pixels
 PIXEL_REL_TOL = 1e-3              # a pixel "differs" when a channel differs by more (relative, floor 1e-3 abs)

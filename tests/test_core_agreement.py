@@ -1,11 +1,11 @@
-"""Every builder and traversal returns the brute-force closest hit (the issue's main check)."""
+"""Every builder and traversal returns the brute-force closest hit on every mesh."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
 import bbh
-from conftest import mesh_arrays, mesh_rays, reference_hits
+from helpers import mesh_arrays, mesh_rays, reference_hits
 
 
 def assert_same_closest_hits(hits: bbh.Hits, ref: bbh.Hits, label: str) -> None:
@@ -22,6 +22,7 @@ def assert_same_closest_hits(hits: bbh.Hits, ref: bbh.Hits, label: str) -> None:
     np.testing.assert_allclose(hits.v[same], ref.v[same], atol=1e-6)
 
 
+@pytest.mark.slow  # the bunny's brute-force reference: about 40 s on 2 cores
 @pytest.mark.parametrize("builder", bbh.BUILDERS)
 @pytest.mark.parametrize("traversal", list(bbh.TRAVERSALS))
 def test_traversal_matches_brute_force(mesh_name, builder, traversal):

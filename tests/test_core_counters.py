@@ -6,7 +6,7 @@ import pytest
 
 import bbh
 from bbh.bench import run_article_bench
-from conftest import mesh_arrays, mesh_rays
+from helpers import mesh_arrays, mesh_rays
 
 
 @pytest.mark.parametrize("traversal", list(bbh.TRAVERSALS))

@@ -7,7 +7,7 @@ import pytest
 
 import bbh
 from bbh import _core
-from conftest import mesh_arrays
+from helpers import mesh_arrays
 
 
 def check_tree(bvh: bbh.BBH) -> dict:

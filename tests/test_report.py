@@ -1,12 +1,12 @@
-"""`bbh report --quick`: every section present (content where its producer exists, a stated
-"not available" where not), every figure a non-blank PNG, every table cell equal to
-results.json (parsed back from the HTML and the Markdown), and the HTML renders in Chromium."""
+"""`bbh report --quick`: every section present with real content (a stated "not available" only
+where an optional dependency is missing), every figure a non-blank PNG, every table cell equal
+to results.json (parsed back from the HTML and the Markdown), the HTML renders in Chromium, and
+a failing section makes `bbh report` exit non-zero."""
 from __future__ import annotations
 
 import base64
 import html
 import html.parser
-import importlib.util
 import json
 import math
 import re
@@ -19,15 +19,10 @@ import numpy as np
 import pytest
 
 from bbh.comparisons.report.sections import SECTION_IDS
+from bbh.comparisons.report.sections.throughput import _warp_status
+from bbh.data import project_scenes
 
 REPORT_TIMEOUT_S = 900
-
-
-def _have(module: str) -> bool:
-    try:
-        return importlib.util.find_spec(module) is not None
-    except ModuleNotFoundError:
-        return False
 
 
 def _bbh(*args, timeout=REPORT_TIMEOUT_S):
@@ -93,8 +88,7 @@ def test_sections_whose_producers_exist_have_real_content(report):
     for mesh in ("bunny", "suzanne", "ico"):
         assert (mesh, "mitsuba-llvm", "") in tracers and (mesh, "embreex", "") in tracers
         assert {(mesh, "bbh", f"{b}/{t}") for b in bbh.BUILDERS for t in bbh.TRAVERSALS} <= tracers
-        if _have("warp") and _have("bbh.comparisons.peers.warp_peer"):
-            assert (mesh, "warp-cpu", "") in tracers
+        assert ((mesh, "warp-cpu", "") in tracers) == (_warp_status() is None)  # optional: pip install .[warp]
     assert _blocks(tp, "figure")
 
     error = _section(results, "error")
@@ -102,31 +96,20 @@ def test_sections_whose_producers_exist_have_real_content(report):
     assert {"bbh fast (float32)", "bbh robust (watertight)", "brute force float64 (reference)"} <= variants
     conv_figs = [b for b in _blocks(error, "figure") if "convergence_" in b["file"]]
     cost = _section(results, "cost")
-    if _have("bbh.mitsuba.render"):
-        assert len(conv_figs) == 2, "image error curves on the Cornell box and the bunny scene"
-        for c in error["data"]["convergence"]:
-            assert {p["renderer"] for p in c["points"]} == {"bbh_path accel=bbh", "bbh_path accel=mitsuba",
-                                                            "Mitsuba path (native C++)"}
-        assert cost["status"] == "ok" and len(_blocks(cost, "figure")) == 2
-        assert {r["traversal"] for r in cost["data"]} == set(bbh.TRAVERSALS)
-    else:
-        assert not conv_figs and cost["status"] == "unavailable"
+    assert len(conv_figs) == 2, "image error curves on the Cornell box and the bunny scene"
+    for c in error["data"]["convergence"]:
+        assert {p["renderer"] for p in c["points"]} == {"bbh_path accel=bbh", "bbh_path accel=mitsuba",
+                                                        "Mitsuba path (native C++)"}
+    assert cost["status"] == "ok" and len(_blocks(cost, "figure")) == 2
+    assert {r["traversal"] for r in cost["data"]} == set(bbh.TRAVERSALS)
 
     diffs = _section(results, "diffs")
-    if _have("comparisons.scene_diff"):
-        from bbh.comparisons.report.settings import project_scenes
-
-        assert diffs["status"] == "ok"
-        summary = next(b for b in _blocks(diffs, "table") if b["id"] == "diffs-summary")
-        assert sorted(r[0] for r in summary["rows"]) == sorted(p.name for p in project_scenes())
-    else:
-        assert diffs["status"] == "unavailable"
+    assert diffs["status"] == "ok"
+    summary = next(b for b in _blocks(diffs, "table") if b["id"] == "diffs-summary")
+    assert sorted(r[0] for r in summary["rows"]) == sorted(p.name for p in project_scenes())
 
     stability = _section(results, "stability")
-    if _have("bbh.comparisons.stability"):
-        assert stability["status"] in ("ok", "partial") and _blocks(stability, "table")
-    else:
-        assert stability["status"] == "unavailable"
+    assert stability["status"] in ("ok", "partial") and _blocks(stability, "table")
 
 
 # ------------------------------------------------------------------ figures
@@ -288,42 +271,43 @@ def test_tables_are_derived_from_the_raw_results(report):
         assert row[4] == (pytest.approx(expected, rel=1e-9) if expected is not None else None)
 
 
-def _numbers(obj):
-    if isinstance(obj, bool):
-        return []
-    if isinstance(obj, (int, float)):
-        return [float(obj)]
-    if isinstance(obj, dict):
-        return [x for v in obj.values() for x in _numbers(v)]
-    if isinstance(obj, list):
-        return [x for v in obj for x in _numbers(v)]
-    return []
-
-
 def _printed_tolerance(text: str) -> float:
-    """Half a unit in the last printed digit of a number written as text ('12', '3.5e-07', '0.25')."""
+    """Half a unit in the last printed digit of a number written as text ('3.5e-07', '0.25')."""
     mantissa, _, exp = text.lower().partition("e")
     decimals = len(mantissa.split(".")[1]) if "." in mantissa else 0
     return 0.5 * 10.0 ** (int(exp or 0) - decimals) * (1 + 1e-6)
 
 
-def test_stability_table_numbers_come_from_the_suite_results(report):
-    """The stability tables are the suite's own formatting: each number in them is one of the
-    suite's raw results (to the printed precision)."""
+# column of the stability table -> the suite's result field it shows
+_STABILITY_FIELDS = {"rays": "rays", "leaks": "leaks", "false hits": "false_hits", "t err max": "t_rel_max",
+                     "t err p99.9": "t_rel_p999"}
+
+
+def test_stability_table_cells_are_the_suite_results(report):
+    """Each cell of the stability tables is its own (case, tracer) result of the suite: counts
+    exactly, t errors to the printed precision, pass/FAIL as the suite decided; one row per
+    case and tracer, none missing."""
     section = _section(report["results"], "stability")
-    tables = _blocks(section, "table")
-    if not _have("bbh.comparisons.stability"):
-        pytest.skip("bbh.comparisons.stability is not there yet: the section states it is unavailable")
-    raw = np.array(_numbers(section["data"]["results"]))
-    checked = 0
-    for t in tables:
+    cases = {c["name"]: c for c in section["data"]["results"]["cases"]}
+    seen = []
+    for t in _blocks(section, "table"):
+        heads = [c["label"] for c in t["columns"]]
         for row in t["rows"]:
-            for cell in row:
-                if isinstance(cell, str) and re.fullmatch(r"-?\d+(\.\d+)?(e[-+]?\d+)?", cell):
-                    value = float(cell)
-                    assert np.any(np.abs(raw - value) <= _printed_tolerance(cell)), f"{cell} not in the results"
-                    checked += 1
-    assert checked > 0
+            cell = dict(zip(heads, row))
+            name = cell["case"].split(" ", 1)[1]
+            r = cases[name]["tracers"][cell["tracer"]]
+            where = f"{name}/{cell['tracer']}"
+            for label, key in _STABILITY_FIELDS.items():
+                value, text = r.get(key), cell[label]
+                if value is None:
+                    assert text == "-", (where, label)
+                elif isinstance(value, int):
+                    assert text == str(value), (where, label, text, value)
+                else:
+                    assert abs(float(text) - value) <= _printed_tolerance(text), (where, label, text, value)
+            assert cell["pass"] == ("pass" if r["pass"] else "FAIL"), where
+            seen.append((name, cell["tracer"]))
+    assert sorted(seen) == sorted((c, tr) for c in cases for tr in cases[c]["tracers"])
 
 
 # ------------------------------------------------------------------ browser
@@ -404,3 +388,33 @@ def test_markdown_tables_of_the_stability_suite_are_split_into_cells():
                            "- one\n- two")
     assert parts == [("text", "Title some text"), ("table", (["case", "leaks"], [["edge", "0"], ["quad", "12"]])),
                      ("text", "after"), ("text", "one"), ("text", "two")]
+
+
+# ------------------------------------------------------------------ failures are errors
+
+def test_a_failing_section_makes_bbh_report_exit_nonzero(tmp_path, monkeypatch, capsys):
+    """A section that raises, and a render inside a section that fails, are reported as failed
+    (written into the report) and `bbh report` exits 1 with the error; the other sections stay."""
+    import bbh.mitsuba.render
+    from bbh.cli import main
+    from bbh.comparisons.report.sections import stability
+
+    def broken_suite(*args, **kwargs):
+        raise RuntimeError("forced stability failure")
+
+    def broken_render(*args, **kwargs):
+        raise RuntimeError("forced render failure")
+
+    monkeypatch.setattr(stability, "run", broken_suite)
+    monkeypatch.setattr(bbh.mitsuba.render, "render_file", broken_render)
+    out = tmp_path / "rep"
+    code = main(["report", "--quick", "--sections", "cost,stability", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "forced stability failure" in err and "forced render failure" in err
+    results = json.loads((out / "results.json").read_text())
+    status = {s["id"]: s["status"] for s in results["sections"]}
+    assert status == {"cost": "failed", "stability": "failed"}
+    assert {f["section"] for f in results["failed"]} == {"cost", "stability"}
+    assert not results["unavailable"]
+    assert "failed: RuntimeError: forced stability failure" in (out / "README.md").read_text()
