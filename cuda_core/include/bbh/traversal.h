@@ -153,8 +153,9 @@ BBH_HD void traverse_ordered(const BBHView& bvh, const Ray& ray, const typename 
 
 }  // namespace detail
 
-// Traces one ray. The returned hit's prim is the index in leaf order; callers map it
-// through bvh.prim_ids (trace_ray below does).
+// Traces one ray; the returned hit's prim is the caller's triangle index. The binary
+// traversals find leaf-order indices, mapped here through bvh.prim_ids; the wide blocks
+// store the caller's indices already.
 template <Traversal T, bool AnyHit, class Isect, class Counter>
 BBH_HD Hit trace_ray(const BBHView& bvh, const Ray& ray, Counter& counter) {
     Hit best;

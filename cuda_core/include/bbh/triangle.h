@@ -11,7 +11,7 @@ BBH_HD bool intersect_moller_trumbore(const Ray& r, Vec3 p0, Vec3 p1, Vec3 p2, f
     Vec3 e1 = p1 - p0, e2 = p2 - p0;
     Vec3 pv = cross(r.d, e2);
     float det = dot(e1, pv);
-    if (!(det != 0.0f)) return false;  // parallel or degenerate (also rejects NaN)
+    if (!(det != 0.0f)) return false;  // parallel or degenerate (a NaN det passes; the u test rejects it)
     float inv_det = 1.0f / det;
     Vec3 tv = r.o - p0;
     float uu = dot(tv, pv) * inv_det;
@@ -83,7 +83,7 @@ BBH_HD bool intersect_watertight_plain(const WatertightRay<Real>& w, Vec3T<Real>
     Real e2 = edge_function(ax, ay, bx, by);  // weight of p2
     if ((e0 < 0 || e1 < 0 || e2 < 0) && (e0 > 0 || e1 > 0 || e2 > 0)) return false;
     Real det = e0 + e1 + e2;
-    if (!(det != Real(0))) return false;  // the ray lies in the triangle's plane (or NaN)
+    if (!(det != Real(0))) return false;  // the ray lies in the triangle's plane (a NaN det passes: the range test rejects it)
     Real az = w.sz * a[w.kz], bz = w.sz * b[w.kz], cz = w.sz * c[w.kz];
     Real tscaled = e0 * az + e1 * bz + e2 * cz;
     // Compare t against the range without dividing (the sign of det decides the direction).
