@@ -115,8 +115,10 @@ def test_drjit_result_buffers_are_fresh_and_written_in_place(ico):
     pointers = {np.from_dlpack(b).ctypes.data for b in buffers}
     assert len(pointers) == len(buffers)
     tid = bbh.TRAVERSALS["dirheur"]
-    _core.trace(bvh._tree, *o.T, *d.T, None, None, 0.0, float("inf"), t, u, w, prim, box, tri,
-                tid, False, False, True, 1)
+    (ox, oy, oz), (dx, dy, dz) = o.T, d.T
+    _core.trace(bvh._tree, ox=ox, oy=oy, oz=oz, dx=dx, dy=dy, dz=dz, tmin=None, tmax=None, tmin_default=0.0,
+                tmax_default=float("inf"), t=t, u=u, v=w, prim=prim, box_tests=box, tri_tests=tri, traversal=tid,
+                any_hit=False, robust=False, counters=True, threads=1)
     ref = bvh.trace(o, d, counters=True, threads=1)
     assert ref.hit.sum() > 0
     # Read back through Dr.Jit arithmetic, so a stale or shared buffer would show.

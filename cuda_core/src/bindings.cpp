@@ -55,7 +55,7 @@ struct Tree {
         return v;
     }
 
-    Tree(Mat3f vertices, Mat3i faces, const bbh::BuildParams& p) : builder(p.builder) {
+    Tree(Mat3f vertices, Mat3i faces, const bbh::BuildParams& p) : builder(bbh::builder_name(p.builder)) {
         const auto start = std::chrono::steady_clock::now();
         {
             nb::gil_scoped_release release;
@@ -145,9 +145,10 @@ NB_MODULE(_core, m) {
              [](Tree* self, Mat3f vertices, Mat3i faces, std::string builder, uint32_t leaf_size, uint32_t max_depth,
                 uint32_t sah_bins, float sah_traversal_cost) {
                  bbh::BuildParams p;
-                 p.builder = builder; p.leaf_size = leaf_size; p.max_depth = max_depth;
+                 p.leaf_size = leaf_size; p.max_depth = max_depth;
                  p.sah_bins = sah_bins; p.sah_traversal_cost = sah_traversal_cost;
                  try {
+                     p.builder = bbh::builder_from_name(builder);
                      new (self) Tree(vertices, faces, p);
                  } catch (const std::invalid_argument& e) {
                      throw nb::value_error(e.what());
@@ -204,9 +205,11 @@ NB_MODULE(_core, m) {
               }
               return totals_dict(totals);
           },
-          "tree"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
-          "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "box_tests"_a.none(),
-          "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a, "threads"_a);
+          // Keyword-only after the tree: 21 arguments are too many to pass by position safely.
+          "tree"_a, nb::kw_only(), "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(),
+          "tmax"_a.none(), "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a,
+          "box_tests"_a.none(), "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a,
+          "threads"_a);
 
     m.def("bench_article",
           [](Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,

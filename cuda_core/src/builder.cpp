@@ -4,6 +4,15 @@
 #include <stdexcept>
 
 namespace bbh {
+
+BuilderKind builder_from_name(const std::string& name) {
+    if (name == "median") return BuilderKind::Median;
+    if (name == "sah") return BuilderKind::Sah;
+    throw std::invalid_argument("unknown builder '" + name + "' (expected 'median' or 'sah')");
+}
+
+const char* builder_name(BuilderKind kind) { return kind == BuilderKind::Median ? "median" : "sah"; }
+
 namespace {
 
 // Surface-area costs in double: float overflows for boxes beyond ~1e19 on a side.
@@ -54,7 +63,7 @@ private:
     // Decides whether and where to split; reorders refs_[begin, end) so that [begin, mid)
     // goes left.
     bool choose_split(size_t begin, size_t end, uint32_t depth, const Box& box, size_t& mid, uint32_t& axis) {
-        if (p_.builder == "median") {
+        if (p_.builder == BuilderKind::Median) {
             if (end - begin <= p_.leaf_size) return false;
             axis = depth % 3;
             split_at_median(begin, end, axis, mid);
@@ -147,8 +156,6 @@ private:
 
 BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* faces, size_t face_count,
                      const BuildParams& params) {
-    if (params.builder != "median" && params.builder != "sah")
-        throw std::invalid_argument("unknown builder '" + params.builder + "' (expected 'median' or 'sah')");
     if (params.leaf_size < 1) throw std::invalid_argument("leaf_size must be at least 1");
     if (params.max_depth < 1 || params.max_depth > kMaxDepth)
         throw std::invalid_argument("max_depth must be between 1 and " + std::to_string(kMaxDepth));

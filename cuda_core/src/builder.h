@@ -6,8 +6,14 @@
 
 namespace bbh {
 
+enum class BuilderKind { Median, Sah };  // the article's median split; binned SAH
+
+// "median" or "sah" -> the kind (std::invalid_argument for any other name), and back.
+BuilderKind builder_from_name(const std::string& name);
+const char* builder_name(BuilderKind kind);
+
 struct BuildParams {
-    std::string builder = "median";  // "median" (the article's) or "sah"
+    BuilderKind builder = BuilderKind::Median;
     uint32_t leaf_size = 4;          // median: split while a node has more triangles than this;
                                      // sah: largest leaf the cost model may choose
     uint32_t max_depth = kMaxDepth;  // levels; a leaf is forced at the last one

@@ -79,10 +79,12 @@ class BBH:
         prim = np.empty(n, np.int32)
         box = np.zeros(n, np.uint32) if counters else None
         tri = np.zeros(n, np.uint32) if counters else None
+        lo, hi, lo_s, hi_s = range_args(tmin, tmax, n)
         totals = _core.trace(
-            self._tree, *o, *d,
-            *range_args(tmin, tmax, n),
-            t, u, v, prim, box, tri, tid, bool(any_hit), bool(robust), bool(counters), _threads(threads))
+            self._tree, ox=o[0], oy=o[1], oz=o[2], dx=d[0], dy=d[1], dz=d[2], tmin=lo, tmax=hi,
+            tmin_default=lo_s, tmax_default=hi_s, t=t, u=u, v=v, prim=prim, box_tests=box, tri_tests=tri,
+            traversal=tid, any_hit=bool(any_hit), robust=bool(robust), counters=bool(counters),
+            threads=_threads(threads))
         return Hits(t, prim, u, v, box, tri, totals)
 
     def __repr__(self) -> str:
