@@ -4,10 +4,10 @@ embreex: hit results of primary and random rays, and images.
 Hits: primary rays (one per pixel centre) and random rays through the scene's bounding sphere
 (two uniform points on a sphere of 1.1 x the bounding-box half-diagonal), ours against
 `scene.ray_intersect_preliminary` on the whole scene, and our mesh BBH against embreex on the
-same triangles; see comparisons.hit_agreement for the statistics and the disagreement classes.
+same triangles; see bbh.comparisons.hit_agreement for the statistics and the disagreement classes.
 Images: bbh_path and bbh_direct with accel=bbh vs accel=mitsuba (same random numbers: equal up to
 the pixels where the tracers disagree), and bbh_path vs Mitsuba's native path in expectation
-(comparisons.image_stats.tile_welch_test).
+(bbh.comparisons.image_stats.tile_welch_test).
 """
 from __future__ import annotations
 

@@ -10,13 +10,6 @@ from bbh.hits import Hits
 from .ray_range import from_origin, offset_rays
 
 
-def mitsuba_module(variant: str = "llvm_ad_rgb"):
-    """Mitsuba with `variant` selected (bbh.mitsuba's one variant setup)."""
-    from bbh.mitsuba.variants import use_variant
-
-    return use_variant(variant)
-
-
 def mesh_from_arrays(mi, vertices, faces, name: str = "mesh"):
     v = np.asarray(vertices, np.float32)
     f = np.asarray(faces, np.uint32)
@@ -35,7 +28,9 @@ class MitsubaNativePeer:
     robust=True sets the scene's embree_use_robust_intersections flag."""
 
     def __init__(self, vertices, faces, robust: bool = False, variant: str = "llvm_ad_rgb"):
-        mi = self.mi = mitsuba_module(variant)
+        from bbh.mitsuba.variants import use_variant
+
+        mi = self.mi = use_variant(variant)
         self.name = "mitsuba-llvm" + ("-robust" if robust else "")
         mesh = mesh_from_arrays(mi, vertices, faces)
         start = time.perf_counter()

@@ -102,9 +102,9 @@ def mitsuba_test10_rays() -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
 
 
 def _mitsuba_test10_rays_mitsuba():
-    from ..peers.mitsuba_native import mitsuba_module
+    from bbh.mitsuba.variants import use_variant
 
-    mi = mitsuba_module()
+    mi = use_variant()
     import drjit as dr
 
     rot = mi.Transform4f().rotate(dr.normalize(mi.Vector3f(1, 1, 1)), 90)

@@ -46,10 +46,6 @@ class RenderResult:
                 "timings": self.timings}
 
 
-def _mitsuba(variant: str):
-    return use_variant(variant)
-
-
 def _xml_defaults(root) -> dict:
     return {d.get("name"): d.get("value") for d in root.findall("default")}
 
@@ -82,7 +78,7 @@ def uses_define(path: Path, name: str) -> bool:
 
 def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None):
     """Loads an XML scene (Mitsuba's own errors pass through unchanged); res sets $res."""
-    mi = _mitsuba(variant)
+    mi = use_variant(variant)
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
@@ -151,14 +147,23 @@ def _mesh_root() -> Path:
     return root
 
 
+_ADDED_PATHS: set = set()  # the folders _add_search_paths put into Mitsuba's file resolver
+
+
 def _add_search_paths(mi) -> None:
-    """Appends the mesh folder's root and the project scenes' folder to Mitsuba's file resolver
-    (after the scene's own folder, which load_file puts first)."""
+    """Puts the mesh folder's root and the project scenes' folder at the end of Mitsuba's file
+    resolver (after the scene's own folder, which load_file puts first); folders added for an
+    earlier mesh folder are taken out, so the current one wins."""
     fr = mi.file_resolver()
-    present = {str(fr[i]) for i in range(len(fr))}
-    for folder in (_mesh_root(), scene_dir()):
-        if str(folder) not in present and folder.is_dir():
-            fr.append(str(folder))
+    wanted = list(dict.fromkeys(str(f) for f in (_mesh_root(), scene_dir()) if f.is_dir()))
+    entries = [str(fr[i]) for i in range(len(fr))]
+    if [e for e in entries if e in _ADDED_PATHS] == wanted and entries[-len(wanted):] == wanted:
+        return
+    keep = [e for e in entries if e not in _ADDED_PATHS]
+    fr.clear()
+    for e in keep + wanted:
+        fr.append(e)
+    _ADDED_PATHS.update(wanted)
 
 
 def make_integrator(mi, name: str, params: dict, accel="bbh", traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER,
