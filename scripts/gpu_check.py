@@ -14,7 +14,6 @@ Each part is guarded: a failure is recorded in the JSON and the others still run
 from __future__ import annotations
 
 import argparse
-import glob
 import inspect
 import json
 import os
@@ -187,7 +186,9 @@ def render_diff(scene, spp, res) -> dict:
 def pick_scene(requested):
     if requested:
         return requested
-    scenes = sorted(glob.glob(os.path.join(os.path.dirname(__file__), "..", "scenes", "*.xml")))
+    from bbh.data import project_scenes
+
+    scenes = [str(p) for p in project_scenes()]
     preferred = [s for s in scenes if "bunny" in os.path.basename(s)] + scenes
     if not preferred:
         raise RuntimeError("no project scene in scenes/*.xml")

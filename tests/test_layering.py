@@ -11,7 +11,6 @@ from pathlib import Path
 
 import pytest
 
-import bbh
 
 # Bottom to top; a module belongs to the longest matching prefix (bbh and the rest: core).
 LAYERS = ("bbh", "bbh.mitsuba", "bbh.comparisons", "bbh.comparisons.report", "bbh.cli")
