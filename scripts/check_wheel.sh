@@ -11,8 +11,14 @@ PYTHON=${PYTHON:-python3}
 TMP=$(mktemp -d "${TMPDIR:-/tmp}/bbh-wheel-check.XXXXXX")
 trap 'rm -rf "$TMP"' EXIT
 
+# Built by the checkout's venv (a recent pip) in a build folder of its own, so that the
+# checkout's build/ (the editable install's) is left alone; CPU-only, which is what the commands
+# below run (scripts/gpu_check.sh checks the CUDA build).
+BUILD_PY=$PYTHON
+[ -x "$REPO/.venv/bin/python" ] && BUILD_PY="$REPO/.venv/bin/python"
 echo "check_wheel: building the wheel"
-"$PYTHON" -m pip wheel --quiet --no-deps --wheel-dir "$TMP/dist" "$REPO"
+"$BUILD_PY" -m pip wheel --quiet --no-deps -C build-dir="$TMP/build" -C cmake.define.BBH_CUDA=OFF \
+  --wheel-dir "$TMP/dist" "$REPO"
 WHEEL=$(ls "$TMP"/dist/mitsuba_bbh-*.whl)
 # What the wheel holds: bbh, bbh.comparisons and the project scenes; no top-level comparisons,
 # no third-party meshes.
