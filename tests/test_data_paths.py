@@ -31,10 +31,12 @@ def test_mesh_dir_follows_the_environment_variable(tmp_path, monkeypatch):
 def test_cli_mesh_dir_option_sets_the_folder(tmp_path, monkeypatch, capsys):
     from bbh.cli import main
 
-    monkeypatch.delenv(data.MESH_DIR_ENV, raising=False)
+    # main() sets the variable for the process (and its children): monkeypatch restores it after.
+    monkeypatch.setenv(data.MESH_DIR_ENV, str(data.scene_dir() / "meshes"))
     code = main([data.MESH_OPTION, str(tmp_path), "bench", "--mesh", "bunny", "--rays", "100"])
     err = capsys.readouterr().err
     assert code == 2 and data.MESH_OPTION in err and data.MESH_DIR_ENV in err and str(tmp_path) in err
+    assert data.mesh_dir() == tmp_path
 
 
 @pytest.fixture
