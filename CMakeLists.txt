@@ -69,6 +69,8 @@ if(BBH_CUDA_FOUND)
   target_compile_options(bbh_cuda PRIVATE
     $<$<COMPILE_LANGUAGE:CUDA>:--expt-relaxed-constexpr --fmad=false -Xcompiler=-fvisibility=hidden>)
   target_link_libraries(_core PRIVATE bbh_cuda CUDA::cudart_static)
+  # _core links CUDA objects, so CMake asks it for architectures too (for the device link step).
+  set_target_properties(_core PROPERTIES CUDA_ARCHITECTURES "80-real;90-real;90-virtual")
   target_compile_definitions(_core PRIVATE BBH_WITH_CUDA)
   message(STATUS "mitsuba-bbh: CUDA kernels built with ${CMAKE_CUDA_COMPILER} (sm_80, sm_90, PTX 9.0)")
 else()

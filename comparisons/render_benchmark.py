@@ -2,7 +2,7 @@
 Mitsuba's native `path` over Mitsuba's own meshes, in one run, at 256x256 / 64 spp and at
 32x32 / 16 spp (where fixed per-bounce costs dominate).
 
-    python -m comparisons.render_benchmark [--sizes 256x64,32x16] [--repeats 5] [--json]
+    python -m bbh.comparisons.render_benchmark [--sizes 256x64,32x16] [--repeats 5] [--json]
 
 Routes: Mitsuba's `path` over bbh shapes (the shape plugin: Embree calls the BBH back for every
 mesh), bbh_path with accel=bbh (the project's integrator and tracer, the cuda route) and with
@@ -16,9 +16,10 @@ from __future__ import annotations
 
 import argparse
 import statistics
-from pathlib import Path
 
-SCENE = Path(__file__).resolve().parents[1] / "scenes" / "cbox.xml"
+from bbh.data import scene_dir
+
+SCENE = scene_dir() / "cbox.xml"
 CONFIGS = [("path", "mitsuba", "sah", "wide"),          # Mitsuba native, Mitsuba's meshes
            ("path", "bbh", "sah", "wide"),              # Mitsuba native over bbh shapes (the plugin)
            ("bbh_path", "bbh", "sah", "wide"),          # our integrator and tracer (the cuda route)
@@ -75,7 +76,7 @@ def parse_sizes(text: str) -> tuple:
 def main(argv=None) -> int:
     from tqdm import tqdm
 
-    from bbh.cli.output import emit_json, format_table
+    from bbh.output import emit_json, format_table
 
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--sizes", type=parse_sizes, default=SIZES, help="RESxSPP list (default 256x64,32x16)")

@@ -4,11 +4,11 @@ embreex: hit results of primary and random rays, and images.
 Hits: primary rays (one per pixel centre) and random rays through the scene's bounding sphere
 (two uniform points on a sphere of 1.1 x the bounding-box half-diagonal), ours against
 `scene.ray_intersect_preliminary` on the whole scene, and our mesh BBH against embreex on the
-same triangles; see comparisons.hit_agreement for the statistics and the disagreement classes.
+same triangles; see bbh.comparisons.hit_agreement for the statistics and the disagreement classes.
 Images: the scene's own integrator over bbh shapes vs over Mitsuba's meshes (the shape-plugin
 route, same seed), bbh_path and bbh_direct with accel=bbh vs accel=mitsuba (same random numbers:
 equal up to the pixels where the tracers disagree), and bbh_path vs Mitsuba's native path in
-expectation (comparisons.image_stats.tile_welch_test).
+expectation (bbh.comparisons.image_stats.tile_welch_test).
 """
 from __future__ import annotations
 
@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bbh.core import SCENE_BUILDER, SCENE_TRAVERSAL
 from bbh.mitsuba.shape_plugin import supports_variant
+from bbh.names import SCENE_BUILDER, SCENE_TRAVERSAL, SHADING_INTEGRATORS
 
 from .hit_agreement import HitArrays, classify, triangle_cos
 from .image_stats import same_estimator_stats, tile_welch_test
@@ -171,7 +171,7 @@ def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, r
     out, images = {}, {}
     if supports_variant(variant):
         out.update(diff_plugin_route(path, seed, replicates, common))
-    for integ in ("bbh_path", "bbh_direct"):
+    for integ in SHADING_INTEGRATORS:
         a = render_file(path, integrator=integ, accel="bbh", seed=seed, **common).image
         b = render_file(path, integrator=integ, accel="mitsuba", seed=seed, **common).image
         out[f"{integ}: accel=bbh vs accel=mitsuba"] = same_estimator_stats(a, b)

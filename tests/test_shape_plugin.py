@@ -164,7 +164,7 @@ def test_several_nested_meshes_are_merged():
     ({}, "needs a nested mesh"),
     ({"filename": "/no/such/mesh.ply"}, "file not found"),
     ({"filename": SUZANNE, "traversal": "sideways"}, "traversal must be one of"),
-    ({"filename": SUZANNE, "builder": "octree"}, "builder must be"),
+    ({"filename": SUZANNE, "builder": "octree"}, "unknown builder 'octree'"),
     ({"filename": SUZANNE, "leaf_size": 0}, "leaf_size must be between"),
     ({"filename": SUZANNE, "leaf": 4}, "leaf"),                      # unknown parameter
     ({"filename": SUZANNE[:-3] + "txt"}, "must name a .ply, .obj or .serialized"),

@@ -17,7 +17,7 @@ namespace {
 constexpr const char* kTraversalNames[kTraversalCount] = {"baseline", "cutoff", "dirheur", "ordered", "wide"};
 
 // The same defaults as the Python API (core.py: DEFAULT_LEAF_SIZE).
-uint32_t default_leaf_size(const std::string& builder) { return builder == "median" ? 1u : 8u; }
+uint32_t default_leaf_size(BuilderKind builder) { return builder == BuilderKind::Median ? 1u : 8u; }
 
 }  // namespace
 
@@ -63,8 +63,7 @@ struct MeshAccel::Impl {
 MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t* faces, size_t face_count,
                      const MeshAccelParams& params)
     : impl_(std::make_unique<Impl>()) {
-    if (params.builder != "median" && params.builder != "sah")
-        throw std::invalid_argument("builder must be \"median\" or \"sah\", got \"" + params.builder + "\"");
+    const BuilderKind builder = builder_from_name(params.builder);  // throws naming the bad name
     const int traversal = traversal_from_name(params.traversal);
     if (traversal < 0)
         throw std::invalid_argument("traversal must be one of baseline, cutoff, dirheur, ordered, wide; got \"" +
@@ -87,8 +86,8 @@ MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t*
     }
 
     BuildParams bp;
-    bp.builder = params.builder;
-    bp.leaf_size = params.leaf_size == -1 ? default_leaf_size(params.builder) : uint32_t(params.leaf_size);
+    bp.builder = builder;
+    bp.leaf_size = params.leaf_size == -1 ? default_leaf_size(builder) : uint32_t(params.leaf_size);
     Impl& m = *impl_;
     m.tree = build_tree(vertices, vertex_count, face_ids.data(), face_count, bp);
     if (traversal == int(Traversal::Wide)) m.wide = collapse_to_wide(m.tree);

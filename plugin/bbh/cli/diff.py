@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from .output import emit_json, format_table
 from .render import parse_defines
 
@@ -41,7 +41,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from tqdm import tqdm
 
-    from comparisons.scene_diff import diff_scene
+    from bbh.comparisons.scene_diff import diff_scene
     from .output import emit_json as _emit
 
     if args.res < 8 or args.spp < 1 or args.replicates < 2 or args.random_rays < 1:

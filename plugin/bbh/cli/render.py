@@ -4,10 +4,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..names import ACCELS, BUILDERS, INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from .output import emit_json, format_table
 
-BBH_INTEGRATOR_CHOICES = ["bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost"]
 
 
 def parse_defines(items) -> dict:
@@ -52,9 +51,10 @@ def register(sub) -> None:
     add_common_render_args(p)
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
-    p.add_argument("--accel", default="bbh", choices=["bbh", "mitsuba"], help="who traces the rays")
+    p.add_argument("--accel", default="bbh", choices=list(ACCELS),
+                   help="who traces the meshes: the BBH (bbh shapes / bbh_* integrators) or Mitsuba's own Embree")
     p.add_argument("--integrator", default=None, metavar="NAME",
-                   help="integrator instead of the scene's own: a bbh_* one (" + ", ".join(BBH_INTEGRATOR_CHOICES) +
+                   help="integrator instead of the scene's own: a bbh_* one (" + ", ".join(INTEGRATORS) +
                         ") takes the integrator route; any Mitsuba integrator (path, volpath, prb, ...) renders "
                         "over bbh shapes")
     p.set_defaults(func=run)

@@ -13,8 +13,7 @@ import mitsuba as _mi  # noqa: E402
 
 from . import shape_plugin  # noqa: E402
 from .integrators import INTEGRATOR_NAMES, register as _register  # noqa: E402
-
-DEFAULT_VARIANT = "llvm_ad_rgb"
+from .variants import DEFAULT_VARIANT, use_variant  # noqa: E402
 
 
 def register() -> bool:
@@ -34,4 +33,4 @@ if _mi.variant() is None:
 register()
 _mi.detail.add_variant_callback(_on_variant_change)
 
-__all__ = ["INTEGRATOR_NAMES", "register", "DEFAULT_VARIANT", "shape_plugin"]
+__all__ = ["INTEGRATOR_NAMES", "register", "DEFAULT_VARIANT", "use_variant", "shape_plugin"]

@@ -21,14 +21,17 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core import SCENE_BUILDER, SCENE_TRAVERSAL
+from ..data import mesh_dir, missing_mesh_message, scene_dir
+from ..names import ACCELS, BUILDERS, INTEGRATORS as BBH_INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..names import TWINS, check_name
 from .scene_load import load_scene_edited
 from .scene_parts import scene_pieces
 from .shape_plugin import available as plugin_available, supports_variant
+from .variants import use_variant
 
-# The scene's integrator -> its twin; parameters copied over.
-TWINS = {"path": "bbh_path", "direct": "bbh_direct", "depth": "bbh_depth", "aov": "bbh_aov"}
-BBH_INTEGRATORS = ("bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost")
+# A scene file's meshes/<file> that is not beside the scene is looked up in the mesh folder
+# (bbh.data.mesh_dir: bbh --meshes DIR or $BBH_MESH_DIR), its assets/<file> in the project scenes.
+MESH_PREFIX = "meshes"
 # Mitsuba's <integer>/<float>/<boolean>/<string> elements and how to read their values.
 _PARAM_TAGS = {"integer": int, "float": float, "boolean": lambda s: s.strip().lower() == "true", "string": str}
 # Parameters of a Mitsuba integrator that mean the same for its twin.
@@ -50,25 +53,6 @@ class RenderResult:
         return {"integrator": self.integrator, "variant": self.variant, "shape": list(self.image.shape),
                 "channels": self.channels, "seconds": self.seconds, "rays": self.rays, "parts": self.parts,
                 "timings": self.timings}
-
-
-def _mitsuba(variant: str, scalar_ok: bool = False):
-    from .._llvm import configure_llvm
-
-    configure_llvm()
-    import mitsuba as mi
-
-    if variant.startswith("scalar") and not scalar_ok:
-        raise ValueError(f"variant '{variant}': the BBH traces batches of rays; a scalar variant traces one ray "
-                         "at a time and cannot call it. Use llvm_ad_rgb (or another llvm_/cuda_ variant)")
-    if variant not in mi.variants():
-        raise ValueError(f"unknown Mitsuba variant '{variant}' (available: {', '.join(mi.variants())})")
-    if mi.variant() != variant:
-        mi.set_variant(variant)
-    from . import register
-
-    register()
-    return mi
 
 
 def _xml_defaults(root) -> dict:
@@ -107,12 +91,13 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
     Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
     for_integrators: the scene is for the bbh_* integrators (which refuse instances and media)."""
-    mi = _mitsuba(variant, scalar_ok=not for_integrators)
+    mi = use_variant(variant, batch=for_integrators)
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
     params = {k: str(v) for k, v in (defines or {}).items()}
     _check_meshes_exist(path, params)
+    _add_search_paths(mi)
     scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes)
     if for_integrators:
         scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
@@ -129,12 +114,66 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
     for shape in root.iter("shape"):
         for s in shape.findall("string"):
             if s.get("name") == "filename":
-                f = path.parent / _resolve(s.get("value", ""), values)
-                if not f.is_file():
-                    hint = (" (project meshes: cp ../shared/meshes/* scenes/meshes/, see scenes/meshes/README.md)"
-                            if "meshes" in f.parts else "")
+                rel = _resolve(s.get("value", ""), values)
+                if find_scene_file(path, rel) is None:
+                    f = path.parent / rel
+                    hint = ""
+                    if Path(rel).parts[:1] == (MESH_PREFIX,):
+                        hint = f" (nor {mesh_dir() / Path(*Path(rel).parts[1:])}): " + \
+                            missing_mesh_message(Path(rel).name)
                     raise FileNotFoundError(f"{path}: shape '{shape.get('id', shape.get('type'))}' refers to "
                                             f"missing mesh file {f}{hint}")
+
+
+def find_scene_file(scene_path: Path, rel: str) -> Path | None:
+    """Where Mitsuba will find a file the scene names: beside the scene, else a meshes/... file in
+    the mesh folder and any other in the project scenes' folder; None if nowhere."""
+    rel_path = Path(rel)
+    candidates = [Path(scene_path).parent / rel_path]
+    if not rel_path.is_absolute():
+        if rel_path.parts[:1] == (MESH_PREFIX,):
+            candidates.append(mesh_dir().joinpath(*rel_path.parts[1:]))
+        else:
+            candidates.append(scene_dir() / rel_path)
+    return next((c for c in candidates if c.is_file()), None)
+
+
+def _mesh_root() -> Path:
+    """A folder holding meshes/ = the mesh folder (a link in a temporary folder where the mesh
+    folder has another name), for Mitsuba's file resolver."""
+    folder = mesh_dir().resolve()
+    if folder.name == MESH_PREFIX:
+        return folder.parent
+    import hashlib
+    import tempfile
+
+    root = Path(tempfile.gettempdir()) / f"bbh-mesh-root-{hashlib.sha1(str(folder).encode()).hexdigest()[:12]}"
+    link = root / MESH_PREFIX
+    if not (link.is_symlink() and link.resolve() == folder):
+        root.mkdir(parents=True, exist_ok=True)
+        if link.is_symlink() or link.exists():
+            link.unlink()
+        link.symlink_to(folder, target_is_directory=True)
+    return root
+
+
+_ADDED_PATHS: set = set()  # the folders _add_search_paths put into Mitsuba's file resolver
+
+
+def _add_search_paths(mi) -> None:
+    """Puts the mesh folder's root and the project scenes' folder at the end of Mitsuba's file
+    resolver (after the scene's own folder, which load_file puts first); folders added for an
+    earlier mesh folder are taken out, so the current one wins."""
+    fr = mi.file_resolver()
+    wanted = list(dict.fromkeys(str(f) for f in (_mesh_root(), scene_dir()) if f.is_dir()))
+    entries = [str(fr[i]) for i in range(len(fr))]
+    if [e for e in entries if e in _ADDED_PATHS] == wanted and entries[-len(wanted):] == wanted:
+        return
+    keep = [e for e in entries if e not in _ADDED_PATHS]
+    fr.clear()
+    for e in keep + wanted:
+        fr.append(e)
+    _ADDED_PATHS.update(wanted)
 
 
 def make_integrator(mi, name: str, params: dict, accel="bbh", traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER,
@@ -183,10 +222,6 @@ def parts_report(integrator_obj, name: str, accel_kind: str) -> dict:
     return parts
 
 
-NATIVE_INTEGRATORS = ("path", "direct", "depth", "aov", "volpath", "volpathmis", "prb", "prb_basic",
-                      "prb_projective", "direct_projective", "ptracer", "moment", "stokes", "prbvolpath")
-
-
 def choose_route(variant: str, own_type: str | None, integrator: str | None) -> str:
     """'plugin' (Mitsuba's integrator over bbh shapes) or 'integrators' (bbh_* twins)."""
     named = integrator or own_type
@@ -203,16 +238,11 @@ def choose_route(variant: str, own_type: str | None, integrator: str | None) -> 
 def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel="bbh",
                 traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER, robust=False, seed=0, defines=None) -> RenderResult:
     """Renders an XML scene; see the module doc for the two routes and how the integrator is chosen."""
-    from ..core import BUILDERS, TRAVERSALS
-
     path = Path(path)
     # Checked here: errors raised inside a constructor reach us wrapped by Mitsuba.
-    if accel not in ("bbh", "mitsuba"):
-        raise ValueError(f"unknown accel '{accel}' (expected 'bbh' or 'mitsuba')")
-    if traversal not in TRAVERSALS:
-        raise ValueError(f"unknown traversal '{traversal}' (expected one of {', '.join(TRAVERSALS)})")
-    if builder not in BUILDERS:
-        raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
+    check_name("accel", accel, ACCELS)
+    check_name("traversal", traversal, TRAVERSALS)
+    check_name("builder", builder, BUILDERS)
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
     own_type, own_params = scene_integrator(path, defines or {})
