@@ -1,7 +1,9 @@
 """Image error against wall-clock time: an spp sweep per renderer against a high-spp reference.
 
-Renderers: `bbh_path` with accel=bbh (our BBH), `bbh_path` with accel=mitsuba (the same Python
-integrator on Mitsuba's own ray tracing) and Mitsuba's native C++ `path`. The reference is
+Renderers: Mitsuba's native C++ `path` over bbh shapes (the shape-plugin route: Embree calls
+the BBH back for every mesh), `bbh_path` with accel=bbh (our integrator and BBH, the cuda route),
+`bbh_path` with accel=mitsuba (the same Python integrator on Mitsuba's own ray tracing) and
+Mitsuba's native C++ `path` over its own meshes. The reference is
 Mitsuba's native `path` at `ref_spp` with another seed, so its noise is independent of every
 curve; the curves flatten where they reach the reference's own noise.
 
@@ -9,7 +11,8 @@ Errors over all pixels and the RGB channels:
   RMSE   = sqrt(mean((x - r)^2))
   relMSE = mean((x - r)^2 / (r^2 + REL_MSE_EPS))   (the epsilon keeps black pixels finite)
 Time is `RenderResult.seconds` as `render_file` reports it (the render's wall clock, which for
-accel=bbh includes building the BBH, reported apart as `build_seconds`), after one discarded
+bbh_path accel=bbh includes building the BBH, reported apart as `build_seconds`; the plugin route
+builds its BBHs when the scene loads, outside that time, as Mitsuba builds its Embree scene), after one discarded
 warm-up render per renderer (so kernel compilation is not counted; Dr.Jit caches compiled kernels).
 """
 from __future__ import annotations
@@ -22,10 +25,13 @@ REL_MSE_EPS = 1e-2
 REFERENCE_SEED_OFFSET = 1000
 
 # label -> render_file keyword arguments
+PLUGIN_ROUTE = "path over bbh shapes (plugin)"
+NATIVE = "Mitsuba path (native C++)"
 RENDERERS = {
+    PLUGIN_ROUTE: {"integrator": "path", "accel": "bbh"},
     "bbh_path accel=bbh": {"integrator": "bbh_path", "accel": "bbh"},
     "bbh_path accel=mitsuba": {"integrator": "bbh_path", "accel": "mitsuba"},
-    "Mitsuba path (native C++)": {"integrator": "path"},
+    NATIVE: {"integrator": "path", "accel": "mitsuba"},
 }
 
 

@@ -28,7 +28,7 @@ names = zipfile.ZipFile(sys.argv[1]).namelist()
 top = {n.split("/")[0] for n in names if not n.split("/")[0].endswith(".dist-info")}
 assert top == {"bbh"}, f"top-level entries in the wheel: {sorted(top)}"
 for need in ("bbh/comparisons/__init__.py", "bbh/comparisons/stability/__init__.py", "bbh/scenes/cbox.xml",
-             "bbh/scenes/assets/sky.exr", "bbh/comparisons/report/template.html"):
+             "bbh/scenes/assets/sky.exr", "bbh/comparisons/report/template.html", "bbh/plugins/bbh.so"):
     assert need in names, f"{need} is not in the wheel"
 meshes = [n for n in names if n.startswith("bbh/scenes/meshes/") and not n.endswith("README.md")]
 assert not meshes, f"third-party meshes in the wheel: {meshes}"
@@ -59,6 +59,12 @@ grep -q "hit rates: bunny" bench.txt
 echo "check_wheel: bbh render cbox.xml (copied to $RUN)"
 "$BBH" render cbox.xml --res 32 --spp 4 -o "$RUN/out/cbox.exr" > render.txt
 test -s "$RUN/out/cbox.exr" && test -s "$RUN/out/cbox.png"
+# The shape plugin found the wheels' libraries through its $ORIGIN rpath, not the build's paths.
+grep -q "shape plugin" render.txt && grep -q "mesh BBH .*used" render.txt
+PLUGIN=$("$TMP/venv/bin/python" -c "from bbh.mitsuba.shape_plugin import plugin_file; print(plugin_file())")
+if readelf -d "$PLUGIN" | grep -E "R(UN)?PATH" | grep -q "pip-build-env\|$TMP/build"; then
+  echo "check_wheel: the plugin's rpath points into the build environment" >&2; exit 1
+fi
 echo "check_wheel: bbh report --quick"
 "$BBH" report --quick --no-progress --out "$RUN/report" > report.txt
 test -s "$RUN/report/index.html" && test -s "$RUN/report/results.json"

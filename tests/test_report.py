@@ -98,8 +98,8 @@ def test_sections_whose_producers_exist_have_real_content(report):
     cost = _section(results, "cost")
     assert len(conv_figs) == 2, "image error curves on the Cornell box and the bunny scene"
     for c in error["data"]["convergence"]:
-        assert {p["renderer"] for p in c["points"]} == {"bbh_path accel=bbh", "bbh_path accel=mitsuba",
-                                                        "Mitsuba path (native C++)"}
+        assert {p["renderer"] for p in c["points"]} == {"path over bbh shapes (plugin)", "bbh_path accel=bbh",
+                                                        "bbh_path accel=mitsuba", "Mitsuba path (native C++)"}
     assert cost["status"] == "ok" and len(_blocks(cost, "figure")) == 2
     assert {r["traversal"] for r in cost["data"]} == set(bbh.TRAVERSALS)
 

@@ -2,6 +2,7 @@
 headline figure is one of the section tables' numbers, restated)."""
 from __future__ import annotations
 
+from ..convergence import NATIVE, PLUGIN_ROUTE
 from . import model as m
 
 
@@ -56,10 +57,12 @@ def _convergence_rows(s):
     for c in s["data"].get("convergence") or []:
         top = max(p["spp"] for p in c["points"])
         at = {p["renderer"]: p for p in c["points"] if p["spp"] == top}
-        ours, native = at.get("bbh_path accel=bbh"), at.get("Mitsuba path (native C++)")
-        if ours and native and native["seconds"] > 0:
-            rows.append([f"{c['scene']}: render time at {top} spp, bbh_path accel=bbh over Mitsuba's path",
-                         ours["seconds"] / native["seconds"], s["title"]])
+        native = at.get(NATIVE)
+        for label, text in ((PLUGIN_ROUTE, "path over bbh shapes"), ("bbh_path accel=bbh", "bbh_path accel=bbh")):
+            ours = at.get(label)
+            if ours and native and native["seconds"] > 0:
+                rows.append([f"{c['scene']}: render time at {top} spp, {text} over Mitsuba's path over its meshes",
+                             ours["seconds"] / native["seconds"], s["title"]])
     return rows
 
 
