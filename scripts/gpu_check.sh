@@ -77,7 +77,10 @@ fi
 
 stage "build mitsuba-bbh (CUDA kernels when nvcc is found)"
 export PATH=$PATH:/usr/local/cuda/bin
-if ! timeout 300 "$PY" -m pip install --no-index --no-build-isolation --no-deps "${PIP_USER[@]}" -v -e . \
+# The Mitsuba shape plugin is a CPU-variant feature (OptiX cannot call it) and needs Debian's
+# robin-map-dev, which the bare GPU machine lacks: build without it there.
+if ! timeout 300 "$PY" -m pip install --no-index --no-build-isolation --no-deps "${PIP_USER[@]}" -v \
+     -C cmake.define.BBH_MITSUBA_PLUGIN=OFF -e . \
      > "$OUT/build.log" 2>&1; then
   tail -30 "$OUT/build.log"
   echo "BUILD FAILED (full log: $OUT/build.log)"
