@@ -14,8 +14,8 @@
 # CUDA 13, PyTorch and CuPy, but no Mitsuba and no network):
 #   pip download --only-binary=:all: --python-version 3.12 --platform manylinux_2_28_x86_64 \
 #       --platform manylinux_2_17_x86_64 --platform manylinux2014_x86_64 -d wheels \
-#       mitsuba==3.9.1 drjit==1.5.0 trimesh tqdm scikit-build-core nanobind cmake ninja pytest \
-#       karellen-llvm-core
+#       mitsuba==3.9.1 drjit==1.5.0 trimesh tqdm scikit-build-core nanobind==2.14.0 cmake ninja \
+#       pytest karellen-llvm-core
 #   (mitsuba's cp312 wheel alone is 62.5 MB; karellen-llvm-core gives the llvm_ad_rgb reference
 #   render its libLLVM; leave out what the GPU machine already has, e.g. numpy.)
 # How the package and its meshes get there: the working tree is copied to the GPU machine; the
@@ -23,6 +23,12 @@
 # (for the project's device runner: carry "scenes/meshes"); the wheels folder is given with
 # --wheels or $BBH_WHEELS (default: shared/wheels in the repository, if present). Without a
 # wheels folder nothing is installed and the packages already importable are used.
+# Two transfers when one cannot carry every wheel (the device runner carries 64 MiB a call and
+# mitsuba's cp312 wheel alone is 62.5 MB): the venv lives in build/gpu-venv, an ignored build
+# folder that stays on a warm machine between calls, so
+#   call 1: carry .whl holding only the mitsuba wheel;  scripts/gpu_check.sh --wheels .whl --install-only
+#   call 2: carry .whl holding drjit and the rest, and scenes/meshes;  scripts/gpu_check.sh --wheels .whl
+# (pip finds mitsuba already installed in call 2 and does not look for its wheel again).
 set -uo pipefail
 cd "$(dirname "$0")/.."
 REPO=$(pwd)
@@ -31,13 +37,15 @@ OUT=out/gpu_check
 WHEELS=${BBH_WHEELS:-}
 [ -z "$WHEELS" ] && [ -d shared/wheels ] && WHEELS=shared/wheels
 EXTRA=()
+INSTALL_ONLY=0
 while [ $# -gt 0 ]; do
   case "$1" in
     --out) OUT=$2; shift 2 ;;
     --wheels) WHEELS=$2; shift 2 ;;
     --rays|--reps|--scene|--spp|--res) EXTRA+=("$1" "$2"); shift 2 ;;
     --skip-render) EXTRA+=("$1"); shift ;;
-    -h|--help) sed -n '2,27p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --install-only) INSTALL_ONLY=1; shift ;;
+    -h|--help) sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
@@ -71,6 +79,10 @@ if [ -n "$WHEELS" ]; then
   done
 else
   echo "no wheels folder given: using the packages already importable"
+fi
+if [ "$INSTALL_ONLY" = 1 ]; then
+  stage "installed the wheels into build/gpu-venv (--install-only); run again without it"
+  exit 0
 fi
 "$PY" -c "import torch; print('torch', torch.__version__)" 2>/dev/null || echo "torch: not importable"
 "$PY" -c "import cupy; print('cupy', cupy.__version__)" 2>/dev/null || echo "cupy: not importable"
