@@ -45,7 +45,7 @@ while [ $# -gt 0 ]; do
     --rays|--reps|--scene|--spp|--res) EXTRA+=("$1" "$2"); shift 2 ;;
     --skip-render) EXTRA+=("$1"); shift ;;
     --install-only) INSTALL_ONLY=1; shift ;;
-    -h|--help) sed -n '2,32p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,31p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "unknown argument: $1 (see --help)" >&2; exit 2 ;;
   esac
 done
