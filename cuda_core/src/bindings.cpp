@@ -6,6 +6,7 @@
 #include <nanobind/stl/string.h>
 
 #include <chrono>
+#include <cmath>
 #include <optional>
 
 #include "builder.h"
@@ -166,14 +167,17 @@ NB_MODULE(_core, m) {
         .def("prepare", [](Tree& t, int traversal) { t.for_traversal(traversal); },
              "traversal"_a, "Builds what a traversal needs (the wide layout) ahead of the first trace.")
         .def_prop_ro("builder", [](const Tree& t) { return t.builder; })
+        .def_prop_ro("frame_exp", [](const Tree& t) { return t.tree.frame_exp; },
+                     "k: stored boxes and vertices are the mesh's times 2^k (rays are mapped likewise).")
         .def("node_table",
              [](const Tree& t) {
                  // A copy of the node array as a dict of NumPy-ready lists, for tests and tools.
                  nb::dict d;
                  nb::list lo, hi, right, parent, skip, first, count, axis;
+                 const float inv = float(std::ldexp(1.0, -t.tree.frame_exp));  // boxes in world space (exact)
                  for (const auto& n : t.tree.nodes) {
-                     lo.append(nb::make_tuple(n.box.lo.x, n.box.lo.y, n.box.lo.z));
-                     hi.append(nb::make_tuple(n.box.hi.x, n.box.hi.y, n.box.hi.z));
+                     lo.append(nb::make_tuple(n.box.lo.x * inv, n.box.lo.y * inv, n.box.lo.z * inv));
+                     hi.append(nb::make_tuple(n.box.hi.x * inv, n.box.hi.y * inv, n.box.hi.z * inv));
                      right.append(n.right); parent.append(n.parent); skip.append(n.skip);
                      first.append(n.first); count.append(n.count); axis.append(n.axis);
                  }
@@ -248,9 +252,17 @@ NB_MODULE(_core, m) {
              Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, bool robust, bool any_hit, int threads) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
               const bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
-              const auto soup = triangle_soup(vertices, faces);
+              auto soup = triangle_soup(vertices, faces);
               nb::gil_scoped_release release;
-              bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), rays, out, robust, any_hit, threads);
+              // The traversals' frame (the same exponent build_tree picks for these triangles).
+              const int32_t k = bbh::frame_exponent(soup.size() / 3, [&](size_t f) {
+                  bbh::Box b;
+                  for (int c = 0; c < 3; ++c) b.grow(soup[3 * f + c]);
+                  return b;
+              });
+              const float s = float(std::ldexp(1.0, k));
+              for (auto& p : soup) p = p * s;
+              bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), k, rays, out, robust, any_hit, threads);
           },
           "vertices"_a, "faces"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
           "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "robust"_a, "any_hit"_a, "threads"_a);

@@ -1,6 +1,7 @@
 #include "builder.h"
 
 #include <algorithm>
+#include <cmath>
 #include <stdexcept>
 
 namespace bbh {
@@ -143,6 +144,17 @@ private:
     BuiltTree& out_;
 };
 
+void scale_tree(BuiltTree& t, int32_t k) {
+    const float s = float(std::ldexp(1.0, k));
+    auto scale = [s](Vec3& p) { p = p * s; };
+    for (Node& n : t.nodes) {
+        scale(n.box.lo);
+        scale(n.box.hi);
+    }
+    for (Vec3& p : t.verts) scale(p);
+    t.frame_exp = k;
+}
+
 }  // namespace
 
 BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* faces, size_t face_count,
@@ -164,6 +176,8 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
     }
     BuiltTree out;
     if (face_count == 0) return out;  // no nodes: every ray misses
+    // From the boxes in input order, as brute_force does for the same triangles.
+    const int32_t frame_exp = frame_exponent(face_count, [&](size_t f) { return refs[f].box; });
     out.nodes.reserve(2 * face_count);
     out.prim_ids.reserve(face_count);
     Builder(refs, params, out).build(0, face_count, 0, -1);
@@ -175,6 +189,8 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
             out.verts[3 * k + c] = Vec3{p[0], p[1], p[2]};
         }
     }
+    // Built in world space (the structure does not depend on the scale), then stored scaled.
+    scale_tree(out, frame_exp);
     return out;
 }
 

@@ -116,8 +116,8 @@ void article_rays_cpu(int64_t n, uint64_t seed, Vec3 center, float radius, float
     });
 }
 
-void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays, const HitBatch& out,
-                     bool robust, bool any_hit, int threads) {
+void brute_force_cpu(const Vec3* verts, uint32_t tri_count, int32_t frame_exp, const RayBatch& rays,
+                     const HitBatch& out, bool robust, bool any_hit, int threads) {
     TraceOptions opt;
     opt.robust = robust;
     opt.any_hit = any_hit;
@@ -126,11 +126,14 @@ void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays
             using Isect = IntersectorFor<decltype(R)::value>;
             parallel_blocks(rays.count, resolve_threads(threads), [&](int64_t begin, int64_t end, int) {
                 for (int64_t i = begin; i < end; ++i) {
-                    const Vec3 o = rays.origin(i), d = rays.direction(i);
-                    const float tmin = rays.t_min(i), tmax = rays.t_max(i);
                     Hit h;
-                    if (ray_is_valid(o, d, tmin, tmax))
-                        h = brute_force_ray<decltype(A)::value, Isect>(verts, tri_count, make_ray(o, d, tmin, tmax));
+                    Ray ray;
+                    float t_back;
+                    if (ray_to_frame(frame_exp, rays.origin(i), rays.direction(i), rays.t_min(i), rays.t_max(i), ray,
+                                     t_back)) {
+                        h = brute_force_ray<decltype(A)::value, Isect>(verts, tri_count, ray);
+                        h.t *= t_back;
+                    }
                     out.t[i] = h.found() ? h.t : kInf;
                     out.u[i] = h.u; out.v[i] = h.v; out.prim[i] = h.prim;
                 }

@@ -25,9 +25,11 @@ ArticleBench bench_article_cpu(const BBHView& bvh, int64_t n, uint64_t seed, Vec
 void article_rays_cpu(int64_t n, uint64_t seed, Vec3 center, float radius, float* origins, float* directions,
                       int threads);
 
-// Brute-force references over a triangle soup (3 vertices per triangle, input order).
-void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays, const HitBatch& out,
-                     bool robust, bool any_hit, int threads);
+// Brute-force references over a triangle soup (3 vertices per triangle, input order). The
+// float32 one takes the soup already scaled by 2^frame_exp (see frame_exponent in builder.h)
+// and maps every ray into that frame as the traversals do, so that both make the same decisions.
+void brute_force_cpu(const Vec3* verts, uint32_t tri_count, int32_t frame_exp, const RayBatch& rays,
+                     const HitBatch& out, bool robust, bool any_hit, int threads);
 void brute_force_f64_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays, double* t, double* u,
                          double* v, int32_t* prim, int threads);
 

@@ -31,6 +31,9 @@ struct BBHView {
     uint32_t wide_node_count = 0;
     const TriBlock* wide_blocks = nullptr;
     uint32_t wide_block_count = 0;
+    // The frame the tree is stored in: world point p is stored as p * 2^frame_exp (exact), so
+    // that its triangles are of size ~1; trace_one in ray_batch.h maps each ray the same way.
+    int32_t frame_exp = 0;
 };
 
 }  // namespace bbh

@@ -18,10 +18,13 @@ struct Hit {
     BBH_HD bool found() const { return prim >= 0; }
 };
 
-// 1/x, but a zero (or -0) component becomes +-1/FLT_MIN-ish: finite, so a slab test never
-// evaluates 0 * inf = NaN when the origin lies on a slab plane; the sign of -0 is kept.
+// 1/x, but a zero (or -0) or subnormal component becomes +-1/FLT_MIN: finite, so a slab test
+// never evaluates 0 * inf = NaN when the origin lies on a slab plane; the sign of -0 is kept.
+// The threshold is the smallest normal float, not larger: rays are scaled into the tree's
+// frame (a huge mesh scales a unit direction down to ~1e-30), and a larger threshold would
+// replace small but genuine components there.
 BBH_HD float safe_inverse(float x) {
-    const float tiny = 1e-35f;
+    const float tiny = 1.17549435e-38f;
     if (x > -tiny && x < tiny) x = (x < 0.0f || (x == 0.0f && 1.0f / x < 0.0f)) ? -tiny : tiny;
     return 1.0f / x;
 }

@@ -41,10 +41,61 @@ struct CounterTotals {
     }
 };
 
+// 2^k as a float, for k in [-126, 127] (clamped), built from its bits: exact and cheap.
+BBH_HD float pow2f(int k) {
+    k = k < -126 ? -126 : (k > 127 ? 127 : k);
+    const uint32_t bits = uint32_t(k + 127) << 23;
+#if defined(__CUDA_ARCH__)
+    return __uint_as_float(bits);
+#else
+    float f;
+    __builtin_memcpy(&f, &bits, sizeof f);
+    return f;
+#endif
+}
+
+// The unbiased binary exponent of a finite x > 0 (subnormals: -127).
+BBH_HD int exponent_of(float x) {
+#if defined(__CUDA_ARCH__)
+    const uint32_t bits = __float_as_uint(x);
+#else
+    uint32_t bits;
+    __builtin_memcpy(&bits, &x, sizeof bits);
+#endif
+    return int((bits >> 23) & 0xffu) - 127;
+}
+
+// Every ray enters the tree's frame here: the origin is scaled like the tree (2^frame_exp)
+// and the direction by its own power of two (largest component to [1, 2)), so that
+// Moller-Trumbore's products stay in range for any mesh size and any direction length. Both
+// maps are exact; t scales by a power of two 2^kt: tmin and tmax are mapped into the frame and
+// the hit's t back with t_back = 2^-kt (u, v are unchanged). False for a ray that misses by
+// definition (invalid, or its mapped origin overflows).
+BBH_HD bool ray_to_frame(int32_t frame_exp, Vec3 o, Vec3 d, float tmin, float tmax, Ray& ray, float& t_back) {
+    if (!ray_is_valid(o, d, tmin, tmax)) return false;
+    const float ax = d.x < 0.0f ? -d.x : d.x, ay = d.y < 0.0f ? -d.y : d.y, az = d.z < 0.0f ? -d.z : d.z;
+    // o' = o 2^f, d' = d 2^(f - kt): o' + t' d' = (o + t d) 2^f for t' = t 2^kt.
+    int kt = frame_exp + exponent_of(max_f(ax, max_f(ay, az)));
+    kt = kt < -126 ? -126 : (kt > 126 ? 126 : kt);
+    o = o * pow2f(frame_exp);
+    d = d * pow2f(frame_exp - kt);
+    const float ts = pow2f(kt);
+    tmin *= ts;
+    tmax *= ts;
+    if (!ray_is_valid(o, d, tmin, tmax)) return false;
+    ray = make_ray(o, d, tmin, tmax);
+    t_back = pow2f(-kt);
+    return true;
+}
+
 template <Traversal T, bool AnyHit, class Isect, class Counter>
 BBH_HD Hit trace_one(const BBHView& bvh, Vec3 o, Vec3 d, float tmin, float tmax, Counter& counter) {
-    if (!ray_is_valid(o, d, tmin, tmax)) return Hit{};
-    return trace_ray<T, AnyHit, Isect>(bvh, make_ray(o, d, tmin, tmax), counter);
+    Ray ray;
+    float t_back;
+    if (!ray_to_frame(bvh.frame_exp, o, d, tmin, tmax, ray, t_back)) return Hit{};
+    Hit h = trace_ray<T, AnyHit, Isect>(bvh, ray, counter);
+    h.t *= t_back;  // exact; a miss keeps kInf
+    return h;
 }
 
 template <Traversal T, bool AnyHit, class Isect, class Counter>
