@@ -7,7 +7,9 @@ A disagreement is a ray where one tracer hits and the other misses, or both hit 
   tracers' different triangle tests may legitimately decide differently (Embree's fast mode lets
   rays through shared edges, see DESIGN.md);
 - `grazing`: the ray meets the surface at |cos| < GRAZE_EPS, where t and the hit/miss decision are
-  ill-conditioned;
+  ill-conditioned; with `graze_cos` given, the angle is the float64 reference's (the surface the
+  exact ray hits), not what either tracer reports: a tracer that misses because of overflow, or
+  reports a broken normal, does not make a ray grazing;
 - `coincident`: both hit, different surfaces, at the same distance (|dt| <= COINCIDENT_REL_T * t):
   touching or interpenetrating geometry, where either answer is a closest hit;
 - `neither`: none of the above. Expected to be empty: a non-zero count is a bug in one of them.
@@ -45,9 +47,17 @@ def edge_distance(u, v) -> np.ndarray:
     return np.minimum(np.minimum(u, v), 1.0 - u - v)
 
 
-def classify(a: HitArrays, b: HitArrays) -> dict:
+def disagreements(a: HitArrays, b: HitArrays) -> np.ndarray:
+    """Per ray: one hits and the other misses, or both hit different (shape, prim) pairs."""
+    same = a.hit & b.hit & (a.shape == b.shape) & (a.prim == b.prim)
+    return ~(same | (~a.hit & ~b.hit))
+
+
+def classify(a: HitArrays, b: HitArrays, graze_cos: np.ndarray | None = None) -> dict:
     """Statistics of b against reference a; `classes` holds per-ray labels of the disagreements
-    (0 agree, 1 edge, 2 grazing, 3 coincident, 4 neither)."""
+    (0 agree, 1 edge, 2 grazing, 3 coincident, 4 neither). graze_cos: per-ray |cos| of the
+    angle between the ray and the surface the float64 reference hits (nan: it hits nothing),
+    which then alone decides what is grazing."""
     n = len(a.t)
     both = a.hit & b.hit
     same = both & (a.shape == b.shape) & (a.prim == b.prim)
@@ -56,7 +66,10 @@ def classify(a: HitArrays, b: HitArrays) -> dict:
     grazing = np.zeros(n, bool)
     for h in (a, b):
         near_edge |= h.hit & h.is_triangle & (edge_distance(h.u, h.v) < EDGE_EPS)
-        grazing |= h.hit & (np.nan_to_num(h.cos, nan=1.0) < GRAZE_EPS)
+        if graze_cos is None:
+            grazing |= h.hit & (np.nan_to_num(h.cos, nan=1.0) < GRAZE_EPS)
+    if graze_cos is not None:
+        grazing = np.nan_to_num(np.asarray(graze_cos, np.float64), nan=1.0) < GRAZE_EPS
     with np.errstate(invalid="ignore"):
         coincident = both & (np.abs(a.t - b.t) <= COINCIDENT_REL_T * np.abs(a.t))
     classes = np.zeros(n, np.int8)

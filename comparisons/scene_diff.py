@@ -17,7 +17,7 @@ import numpy as np
 
 from bbh.core import SCENE_BUILDER, SCENE_TRAVERSAL
 
-from .hit_agreement import HitArrays, classify, triangle_cos
+from .hit_agreement import HitArrays, classify, disagreements, triangle_cos
 from .image_stats import same_estimator_stats, tile_welch_test
 
 AGREEMENT_MIN = 0.9999        # outside edge/grazing cases
@@ -78,8 +78,11 @@ def _pi_to_arrays(mi, dr, pi, ray, id_to_index: dict, is_mesh: np.ndarray) -> Hi
     si = pi.compute_surface_interaction(ray, mi.RayFlags.All, pi.is_valid())
     nrm = _vec_np(si.n, n).astype(np.float64)
     d = _vec_np(ray.d, n).astype(np.float64)
-    cos = np.abs((nrm * d).sum(1)) / np.maximum(np.linalg.norm(d, axis=1), 1e-30)
-    cos = np.where(valid, cos, np.nan)
+    # Normalised here: a normal that overflowed or vanished (huge or tiny meshes) gives nan, not 0.
+    with np.errstate(invalid="ignore", divide="ignore"):
+        denom = np.linalg.norm(nrm, axis=1) * np.linalg.norm(d, axis=1)
+        cos = np.abs((nrm * d).sum(1)) / denom
+    cos = np.where(valid & np.isfinite(cos) & (denom > 0), cos, np.nan)
     t = np.where(valid, _np(pi.t).astype(np.float64), np.inf)
     tri = np.where(shape >= 0, is_mesh[np.maximum(shape, 0)], False)
     return HitArrays(shape, prim, t, np.where(valid, uv[0], 0), np.where(valid, uv[1], 0), cos, tri)
@@ -103,6 +106,30 @@ def _hit_passed(stats: dict) -> bool:
     return stats["agreement_outside_edge_grazing"] >= AGREEMENT_MIN and stats["rel_t_error_p999"] <= REL_T_P999_MAX
 
 
+def reference_graze_cos(accel, o, d, rays: np.ndarray, tracers) -> np.ndarray:
+    """|cos| of the angle between each ray in `rays` (a mask) and the surface it really hits:
+    the mesh triangle of the float64 reference (bbh.brute_force(precision='float64') over the
+    scene's triangles), or an analytic shape as its own tracer reports it (the float64
+    reference knows triangles only), whichever is nearer. nan where nothing is hit, and for
+    the rays outside the mask."""
+    import bbh
+
+    n = len(d)
+    cos = np.full(n, np.nan)
+    idx = np.flatnonzero(rays)
+    if idx.size == 0:
+        return cos
+    t_ref = np.full(idx.size, np.inf)
+    if accel.bvh is not None:
+        ref = bbh.brute_force(accel.bvh.vertices, accel.bvh.faces, o[idx], d[idx], precision="float64")
+        cos[idx] = triangle_cos(accel.bvh.vertices, accel.bvh.faces, ref.prim, d[idx])
+        t_ref = np.where(ref.prim >= 0, ref.t, np.inf)
+    for h in tracers:  # analytic shapes: the tracer's own (normalised) normal where it is nearer
+        analytic = h.hit[idx] & ~h.is_triangle[idx] & (h.t[idx] < t_ref)
+        cos[idx[analytic]] = h.cos[idx[analytic]]
+    return cos
+
+
 def diff_hits(mi, dr, scene, accel, ray_sets: dict) -> tuple[dict, dict]:
     """Per ray set: ours vs Mitsuba (whole scene) and our mesh BBH vs embreex (its triangles)."""
     from .peers.embreex_peer import EmbreexPeer
@@ -119,19 +146,22 @@ def diff_hits(mi, dr, scene, accel, ray_sets: dict) -> tuple[dict, dict]:
     for name, ray in ray_sets.items():
         ours = _pi_to_arrays(mi, dr, accel.ray_intersect_preliminary(ray, True), ray, id_to_index, is_mesh)
         theirs = _pi_to_arrays(mi, dr, scene.ray_intersect_preliminary(ray, coherent=False), ray, id_to_index, is_mesh)
-        s = classify(theirs, ours)
+        n = max(dr.width(ray.o), dr.width(ray.d))
+        o, d = _vec_np(ray.o, n), _vec_np(ray.d, n)
+        # Grazing is judged by the float64 reference's angle, on the rays where the tracers disagree.
+        graze = reference_graze_cos(accel, o, d, disagreements(theirs, ours), (theirs, ours))
+        s = classify(theirs, ours, graze_cos=graze)
         classes[name] = s["classes"]
         s = _public(s)
         s["passed"] = _hit_passed(s)
         out[f"{name}/mitsuba-llvm"] = s
         if peer is not None:
-            n = max(dr.width(ray.o), dr.width(ray.d))
-            o, d = _vec_np(ray.o, n), _vec_np(ray.d, n)
             ours_t = _core_hits_to_arrays(accel.bvh.trace(o, d, traversal=accel.traversal, robust=accel.robust),
                                           tri_shape, tri_local, accel.bvh.vertices, accel.bvh.faces, d)
             emb = _core_hits_to_arrays(peer.trace(o, d), tri_shape, tri_local, accel.bvh.vertices,
                                        accel.bvh.faces, d)
-            s = _public(classify(emb, ours_t))
+            graze = reference_graze_cos(accel, o, d, disagreements(emb, ours_t), ())
+            s = _public(classify(emb, ours_t, graze_cos=graze))
             s["passed"] = _hit_passed(s)
             out[f"{name}/embreex"] = s
     return out, classes
@@ -172,7 +202,18 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
 
     from .diff_figures import accel_diff_figure, hit_class_figure, p_value_figure
 
+    from bbh.mitsuba.render import BBH_INTEGRATORS, TWINS, scene_integrator
+
     path, out_dir = Path(path), Path(out_dir)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a scene file")
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file not found: {path}")
+    own_type, _ = scene_integrator(path, defines or {})
+    if own_type is not None and own_type not in TWINS and own_type not in BBH_INTEGRATORS:
+        raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin (twins exist for "
+                         f"{', '.join(TWINS)}): bbh diff compares bbh_path and bbh_direct with Mitsuba's path "
+                         "and would not test what this scene renders with")
     out_dir.mkdir(parents=True, exist_ok=True)
     mi, scene = load_scene(path, variant, defines, res)
     accel = BBHSceneAccel(scene, mi, builder=builder, traversal=traversal, robust=robust)
@@ -197,7 +238,10 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     ]
     step(1)
     passed = all(s["passed"] for s in hits.values()) and all(s["passed"] for s in images.values())
+    compared = (f"the scene's integrator {own_type or 'none (path assumed)'}; images: bbh_path and bbh_direct "
+                "(accel=bbh vs accel=mitsuba), bbh_path vs Mitsuba's path")
     return {"scene": str(path), "res": res, "spp": spp, "seed": seed, "replicates": replicates,
+            "compared": compared,
             "accel": {"triangles": accel.triangle_count, "builder": builder, "traversal": traversal,
                       "robust": bool(robust), "analytic_shapes": [s.class_name() for _, s in accel.pieces.analytic]},
             "thresholds": {"agreement_outside_edge_grazing_min": AGREEMENT_MIN, "rel_t_error_p999_max": REL_T_P999_MAX},

@@ -23,10 +23,19 @@ from .settings import FULL, QUICK
 from .summary import summary_table
 
 
+REPORT_MARKER = ".bbh-report"
+
+
 def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: int = 0, progress: bool = True,
-                 argv: list[str] | None = None) -> dict:
-    """Runs the chosen sections (all by default) and writes the report into `out`; returns results."""
-    chosen = list(sections) if sections else list(SECTION_IDS)
+                 argv: list[str] | None = None, force: bool = False) -> dict:
+    """Runs the chosen sections (all by default) and writes the report into `out`; returns results.
+    `out` must be new, empty, or a folder an earlier build_report marked as its own (the
+    REPORT_MARKER file listing what it wrote); force=True writes into any folder."""
+    from bbh.outdir import claim_output_dir, mark_output_dir, remove_stale
+
+    chosen = list(sections) if sections is not None else list(SECTION_IDS)
+    if not chosen:
+        raise ValueError(f"no section chosen (expected some of {', '.join(SECTION_IDS)})")
     unknown = [s for s in chosen if s not in SECTION_IDS]
     if unknown:
         raise ValueError(f"unknown section(s) {', '.join(unknown)} (expected some of {', '.join(SECTION_IDS)})")
@@ -37,10 +46,9 @@ def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: i
         if not gpu_json.is_file():
             raise FileNotFoundError(f"GPU check JSON not found: {gpu_json}")
         load_gpu_rows(gpu_json)  # a malformed file is an error now, not after the long runs
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in (out / FIGURE_DIR).glob("*.png"):  # figures of an earlier run (the folder is the report's own)
-        stale.unlink()
+    out = claim_output_dir(out, REPORT_MARKER, "bbh report", force=force)
+    # Figures an earlier run wrote (and recorded in the marker) go; nothing else is deleted.
+    remove_stale(out, REPORT_MARKER, keep=set(), pattern=f"{FIGURE_DIR}/*.png")
     mode = "quick" if quick else "full"
     ctx = Context(out=out, sizes=QUICK if quick else FULL, mode=mode, seed=int(seed), progress=progress,
                   gpu_json=gpu_json)
@@ -63,4 +71,8 @@ def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: i
     (out / "results.json").write_text(json.dumps(results, indent=1, allow_nan=False))
     (out / "index.html").write_text(render_html(results, out))
     (out / "README.md").write_text(render_markdown(results))
+    written = ["results.json", "index.html", "README.md"] + [
+        f"{FIGURE_DIR}/{p.name}" for p in (out / FIGURE_DIR).glob("*.png")
+        if any(b.get("file", "").endswith(p.name) for sec in done for b in sec["blocks"] if b["type"] == "figure")]
+    mark_output_dir(out, REPORT_MARKER, "bbh report", written)
     return results

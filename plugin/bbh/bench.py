@@ -73,6 +73,13 @@ def run_article_bench(bvh: BBH, mesh: str, traversal: str, rays: int, seed: int 
                       radius_scale: float = DEFAULT_RADIUS_SCALE, threads: int = 0,
                       production: bool = True, robust: bool = False) -> BenchResult:
     """Counting run, then (optionally) a production run on the same seeded rays."""
+    from .core import MAX_THREADS
+    from .params import check_int_range
+    from .rays import MAX_RAYS, MAX_SEED
+
+    rays = check_int_range(rays, "rays", 0, MAX_RAYS)
+    seed = check_int_range(seed, "seed", 0, MAX_SEED)
+    threads = check_int_range(threads, "threads", 0, MAX_THREADS)
     center, radius = article_sphere(bvh.vertices, radius_scale)
     args = (bvh._tree, int(rays), int(seed), *map(float, center), float(radius), traversal_id(traversal),
             False, bool(robust))

@@ -7,7 +7,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import _core
+from .params import check_int_range
 from .validation import as_mesh_arrays
+
+# Ranges checked before the values reach C++ (where an out-of-range integer gives nanobind's
+# signature dump, and a huge bin count minutes of building).
+MAX_THREADS = 1024
+MAX_SAH_BINS = 1024
+MAX_LEAF_SIZE = 2**31 - 1
 
 TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4}
 BUILDERS = ("median", "sah")
@@ -159,11 +166,16 @@ class BBH:
             raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
         if leaf_size is None:
             leaf_size = DEFAULT_LEAF_SIZE[builder]
-        if int(leaf_size) < 1:
-            raise ValueError(f"leaf_size must be at least 1, got {leaf_size}")
-        if not 1 <= int(max_depth) <= _core.max_depth:
-            raise ValueError(f"max_depth must be between 1 and {_core.max_depth}, got {max_depth}")
-        self.vertices, self.faces = as_mesh_arrays(vertices, faces)
+        leaf_size = check_int_range(leaf_size, "leaf_size", 1, MAX_LEAF_SIZE)
+        max_depth = check_int_range(max_depth, "max_depth", 1, _core.max_depth)
+        sah_bins = check_int_range(sah_bins, "sah_bins", 2, MAX_SAH_BINS)
+        if not (isinstance(sah_traversal_cost, (int, float, np.floating, np.integer))
+                and np.isfinite(sah_traversal_cost) and sah_traversal_cost >= 0):
+            raise ValueError(f"sah_traversal_cost must be a finite number >= 0, got {sah_traversal_cost!r}")
+        v, f = as_mesh_arrays(vertices, faces)
+        # The tree holds its own copy of the triangles: so do these attributes (never the
+        # caller's arrays, whose later changes the tree would not see).
+        self.vertices, self.faces = np.array(v, copy=True), np.array(f, copy=True)
         self.builder = builder
         self.leaf_size = int(leaf_size)
         self._tree = _core.Tree(self.vertices, self.faces, builder, int(leaf_size), int(max_depth),
@@ -217,9 +229,7 @@ class BBH:
 def _threads(threads) -> int:
     if threads is None:
         return 0  # all hardware threads
-    if int(threads) < 1:
-        raise ValueError(f"threads must be at least 1, got {threads}")
-    return int(threads)
+    return check_int_range(threads, "threads", 1, MAX_THREADS)
 
 
 def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robust: bool = False,

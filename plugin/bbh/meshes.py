@@ -34,11 +34,20 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"mesh file not found: {path}")
-    mesh = trimesh.load(str(path), force="mesh", process=False)
+    try:
+        mesh = trimesh.load(str(path), force="mesh", process=False)
+    except (IndexError, KeyError, ValueError, TypeError, UnicodeDecodeError) as e:
+        # trimesh's own errors (a face index past the vertex list, a malformed header) do not
+        # name the file.
+        raise ValueError(f"{path}: cannot read the mesh ({type(e).__name__}: {e})") from e
     if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
         raise ValueError(f"{path}: no triangles found")
-    return (np.ascontiguousarray(mesh.vertices, dtype=np.float32),
-            np.ascontiguousarray(mesh.faces, dtype=np.int32))
+    v = np.ascontiguousarray(mesh.vertices, dtype=np.float32)
+    f = np.ascontiguousarray(mesh.faces, dtype=np.int32)
+    if f.size and (f.min() < 0 or f.max() >= len(v)):
+        raise ValueError(f"{path}: a face refers to vertex {int(f.max()) if f.max() >= len(v) else int(f.min())}, "
+                         f"outside the file's {len(v)} vertices")
+    return v, f
 
 
 def icosahedron(radius: float = 1.0) -> tuple[np.ndarray, np.ndarray]:

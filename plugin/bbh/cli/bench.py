@@ -52,9 +52,26 @@ def _builders(args) -> list[str]:
     return names
 
 
-def run(args) -> int:
+def check_bench_args(args) -> None:
+    """Every numeric option, checked before anything runs (names the option)."""
+    from ..core import MAX_LEAF_SIZE, MAX_THREADS
+    from ..params import check_int_range
+    from ..rays import MAX_RAYS, MAX_SEED
+
     if args.rays < 1:
         raise ValueError("--rays must be at least 1")
+    check_int_range(args.rays, "--rays", 1, MAX_RAYS)
+    check_int_range(args.seed, "--seed", 0, MAX_SEED)
+    check_int_range(args.threads, "--threads (0: all)", 0, MAX_THREADS)
+    check_int_range(args.repeats, "--repeats", 1, 10**6)
+    if args.leaf_size is not None:
+        check_int_range(args.leaf_size, "--leaf-size", 1, MAX_LEAF_SIZE)
+    if args.sah_cost is not None and not (args.sah_cost >= 0 and args.sah_cost < float("inf")):
+        raise ValueError(f"--sah-cost must be a finite number >= 0, got {args.sah_cost}")
+
+
+def run(args) -> int:
+    check_bench_args(args)
     if args.table:
         return run_table(args)
     if args.throughput:

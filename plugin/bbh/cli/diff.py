@@ -44,8 +44,15 @@ def run(args) -> int:
     from comparisons.scene_diff import diff_scene
     from .output import emit_json as _emit
 
-    if args.res < 8 or args.spp < 1 or args.replicates < 2 or args.random_rays < 1:
-        raise ValueError("need --res >= 8, --spp >= 1, --replicates >= 2, --random-rays >= 1")
+    from ..mitsuba.preflight import check_seed
+
+    for name, value, lo in (("--res", args.res, 8), ("--spp", args.spp, 1), ("--replicates", args.replicates, 2),
+                            ("--random-rays", args.random_rays, 1)):
+        if value < lo:
+            raise ValueError(f"{name} must be at least {lo}, got {value}")
+    check_seed(args.seed)
+    if args.out is not None and args.out.exists() and not args.out.is_dir():
+        raise ValueError(f"--out {args.out}: is a file, not a folder")
     out = args.out or Path("out") / "diff" / args.scene.stem
     with tqdm(total=3, desc=f"diff {args.scene.name}", unit="stage", disable=args.json) as bar:
         summary = diff_scene(args.scene, out, res=args.res, spp=args.spp, seed=args.seed,
@@ -78,5 +85,6 @@ def run(args) -> int:
                       f"{s['differing_pixels']} ({100 * s['differing_pixel_fraction']:.3f} %)")
         rows.append([name, detail, "pass" if s["passed"] else "FAIL"])
     print(format_table(["images", "statistics", ""], rows, f"images at {args.res}x{args.res}, {args.spp} spp"))
-    print(f"\n{'PASSED' if summary['passed'] else 'FAILED'}; figures and summary.json in {out}")
+    print(f"\ncompared: {summary['compared']}")
+    print(f"{'PASSED' if summary['passed'] else 'FAILED'}; figures and summary.json in {out}")
     return 0 if summary["passed"] else 1

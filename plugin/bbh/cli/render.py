@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from ..core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
@@ -14,7 +15,7 @@ def parse_defines(items) -> dict:
     out = {}
     for item in items or []:
         name, sep, value = item.partition("=")
-        if not sep or not name:
+        if not sep or not name or not name.isidentifier():
             raise ValueError(f"-D expects name=value, got '{item}'")
         out[name] = value
     return out
@@ -25,9 +26,13 @@ def add_common_render_args(p) -> None:
     p.add_argument("--spp", type=int, default=None, help="samples per pixel (default: the scene's)")
     p.add_argument("--res", type=int, default=None, help="image width and height (sets the scene's $res)")
     p.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (llvm_* or cuda_*; not scalar_*)")
-    p.add_argument("--traversal", default=SCENE_TRAVERSAL, choices=list(TRAVERSALS), help="BBH traversal")
-    p.add_argument("--builder", default=SCENE_BUILDER, choices=list(BUILDERS), help="BBH builder")
-    p.add_argument("--robust", action="store_true", help="watertight triangle test, conservative boxes")
+    p.add_argument("--traversal", default=None, choices=list(TRAVERSALS),
+                   help=f"BBH traversal (default: the scene's bbh_* integrator's, else {SCENE_TRAVERSAL})")
+    p.add_argument("--builder", default=None, choices=list(BUILDERS),
+                   help=f"BBH builder (default: the scene's bbh_* integrator's, else {SCENE_BUILDER})")
+    p.add_argument("--robust", action=argparse.BooleanOptionalAction, default=None,
+                   help="watertight triangle test, conservative boxes (default: the scene's bbh_* integrator's, "
+                        "else off)")
     p.add_argument("--seed", type=int, default=0, help="sampler seed")
     p.add_argument("-D", dest="defines", action="append", metavar="NAME=VALUE",
                    help="set a scene parameter ($NAME in the XML); repeatable")
@@ -46,10 +51,39 @@ def register(sub) -> None:
     add_common_render_args(p)
     p.add_argument("-o", "--output", type=Path, default=None,
                    help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
-    p.add_argument("--accel", default="bbh", choices=["bbh", "mitsuba"], help="who traces the rays")
+    p.add_argument("--accel", default=None, choices=["bbh", "mitsuba"],
+                   help="who traces the rays (default: the scene's bbh_* integrator's, else bbh)")
     p.add_argument("--integrator", default=None, choices=INTEGRATOR_CHOICES,
                    help="integrator to use instead of the scene's twin (path/direct/depth: Mitsuba's native)")
     p.set_defaults(func=run)
+
+
+def check_render_args(args) -> None:
+    """The arguments render and diff share, checked before anything is loaded."""
+    from ..mitsuba.preflight import check_seed, check_spp
+
+    check_spp(args.spp, "--spp")
+    check_seed(args.seed, "--seed")
+    if args.res is not None and args.res < 1:
+        raise ValueError(f"--res must be at least 1, got {args.res}")
+
+
+def check_output_path(out: Path, option: str = "-o") -> None:
+    """An EXR path that can be written: the PNG goes beside it."""
+    if out.suffix.lower() != ".exr":
+        raise ValueError(f"{option} {out}: the output must be an .exr file (the PNG is written beside it)")
+    if out.is_dir():
+        raise ValueError(f"{option} {out}: is a directory")
+    for parent in [out.parent, *out.parent.parents]:
+        if parent.exists():
+            if not parent.is_dir():
+                raise ValueError(f"{option} {out}: {parent} is a file, not a folder")
+            if not os.access(parent, os.W_OK | os.X_OK):
+                raise ValueError(f"{option} {out}: folder {parent} is not writable")
+            break
+    for f in (out, out.with_suffix(".png")):
+        if f.exists() and not os.access(f, os.W_OK):
+            raise ValueError(f"{option} {out}: {f} exists and is not writable")
 
 
 def run(args) -> int:
@@ -57,8 +91,10 @@ def run(args) -> int:
 
     from ..mitsuba.render import render_file, write_outputs
 
+    check_render_args(args)
     defines = parse_defines(args.defines)
     out = args.output or Path("out") / (args.scene.stem + ".exr")
+    check_output_path(out)
     with tqdm(total=2, desc=f"render {args.scene.name}", unit="step", disable=args.json) as bar:
         bar.set_postfix_str("loading and rendering")
         result = render_file(args.scene, integrator=args.integrator, spp=args.spp, res=args.res,

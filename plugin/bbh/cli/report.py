@@ -20,7 +20,12 @@ def register(sub) -> None:
                     "and image diffs of every scene, 6 stability. Sections whose producer is missing say "
                     "so. The full run takes about 15-20 minutes on 2 cores; --quick a few minutes.")
     p.add_argument("--quick", action="store_true", help="small sizes (tests, CI): a few minutes on 2 cores")
-    p.add_argument("--out", default="report", help="output folder (default: report)")
+    p.add_argument("--out", default="report",
+                   help="output folder (default: report); must be new, empty, or written by an earlier bbh report "
+                        "(it leaves a .bbh-report marker listing its files)")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it holds files bbh report did not write (they are kept, but "
+                        "README.md, index.html and results.json are overwritten)")
     p.add_argument("--sections", default=None, help=f"comma-separated subset of: {SECTION_HELP} (default: all)")
     p.add_argument("--gpu-json", default=None,
                    help="GPU check JSON (scripts/gpu_check.sh --out DIR writes one) whose rows join the "
@@ -53,11 +58,15 @@ def _stdout_to_stderr(active: bool):
 def run(args) -> int:
     from comparisons.report import build_report
 
-    sections = [s.strip() for s in args.sections.split(",") if s.strip()] if args.sections else None
+    sections = [s.strip() for s in args.sections.split(",") if s.strip()] if args.sections is not None else None
+    if sections == []:
+        raise ValueError(f"--sections {args.sections!r} names no section (expected some of: {SECTION_HELP})")
+    if args.seed < 0:
+        raise ValueError(f"--seed must not be negative, got {args.seed}")
     argv = ["report"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "report" else None
     with _stdout_to_stderr(args.json):
         results = build_report(args.out, quick=args.quick, sections=sections, gpu_json=args.gpu_json,
-                               seed=args.seed, progress=not args.no_progress, argv=argv)
+                               seed=args.seed, progress=not args.no_progress, argv=argv, force=args.force)
     summary = {"out": args.out, "files": ["index.html", "README.md", "results.json"],
                "figures": [b["file"] for s in results["sections"] for b in s["blocks"] if b["type"] == "figure"],
                "sections": [{"id": s["id"], "title": s["title"], "status": s["status"]} for s in results["sections"]],

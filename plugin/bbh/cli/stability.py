@@ -35,6 +35,10 @@ def register(sub) -> None:
 def run(args) -> int:
     from ..stability import format_human, format_markdown, run_suite
 
+    if args.rays < 1:
+        raise ValueError(f"--rays must be at least 1, got {args.rays}")
+    if args.seed < 0:
+        raise ValueError(f"--seed must not be negative, got {args.seed}")
     tracers = args.tracers.split(",") if args.tracers else None
     # The bar goes to stderr: with --json it shows only on a terminal, stdout stays pure JSON.
     results = run_suite(rays_per_case=args.rays, cases=args.case, progress=not args.json or sys.stderr.isatty(),

@@ -15,15 +15,20 @@ from pathlib import Path
 import numpy as np
 
 from ..core import SCENE_BUILDER, SCENE_TRAVERSAL
+from ..params import parse_bool
 from .scene_parts import scene_pieces
 
 # The scene's integrator -> its twin; parameters copied over.
 TWINS = {"path": "bbh_path", "direct": "bbh_direct", "depth": "bbh_depth", "aov": "bbh_aov"}
 BBH_INTEGRATORS = ("bbh_path", "bbh_direct", "bbh_depth", "bbh_aov", "bbh_cost")
 # Mitsuba's <integer>/<float>/<boolean>/<string> elements and how to read their values.
-_PARAM_TAGS = {"integer": int, "float": float, "boolean": lambda s: s.strip().lower() == "true", "string": str}
+_PARAM_TAGS = {"integer": int, "float": float, "boolean": None, "string": str}
 # Parameters of a Mitsuba integrator that mean the same for its twin.
 _TWIN_PARAMS = {"max_depth", "rr_depth", "hide_emitters", "emitter_samples", "bsdf_samples", "shading_samples"}
+# Parameters of a bbh_* integrator in the scene that choose the accel; the scene's own values
+# are used unless the caller sets them (render_file's accel/traversal/builder/robust).
+BBH_ACCEL_PARAMS = ("accel", "traversal", "builder", "robust")
+DEFAULT_ACCEL_SETTINGS = {"accel": "bbh", "traversal": SCENE_TRAVERSAL, "builder": SCENE_BUILDER, "robust": False}
 
 
 @dataclass
@@ -55,7 +60,11 @@ def _mitsuba(variant: str):
     if variant not in mi.variants():
         raise ValueError(f"unknown Mitsuba variant '{variant}' (available: {', '.join(mi.variants())})")
     if mi.variant() != variant:
-        mi.set_variant(variant)
+        try:
+            mi.set_variant(variant)
+        except (ImportError, RuntimeError) as e:
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"variant '{variant}' cannot be used on this machine ({first})") from e
     from . import register
 
     register()
@@ -70,8 +79,19 @@ def _resolve(value: str, values: dict) -> str:
     return re.sub(r"\$(\w+)", lambda m: str(values.get(m.group(1), m.group(0))), value)
 
 
-def scene_integrator(path: Path, defines: dict) -> tuple[str | None, dict]:
-    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved)."""
+def _read_param(tag: str, name: str, text: str, itype: str):
+    where = f"integrator {itype}: parameter"
+    if tag == "boolean" or (tag == "string" and name == "robust"):
+        return parse_bool(text, name, where)
+    try:
+        return _PARAM_TAGS[tag](text)
+    except ValueError:
+        raise ValueError(f"{where} {name}={text!r}: expected an {tag}") from None
+
+
+def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> tuple[str | None, dict]:
+    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved).
+    With accel_params, the bbh_* accel settings (BBH_ACCEL_PARAMS) it sets, instead."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
@@ -80,12 +100,25 @@ def scene_integrator(path: Path, defines: dict) -> tuple[str | None, dict]:
     node = root.find("integrator")
     if node is None:
         return None, {}
+    itype = _resolve(node.get("type", ""), values)
+    wanted = set(BBH_ACCEL_PARAMS) if accel_params else _TWIN_PARAMS
     params = {}
     for child in node:
-        reader = _PARAM_TAGS.get(child.tag)
-        if reader and child.get("name") in _TWIN_PARAMS:
-            params[child.get("name")] = reader(_resolve(child.get("value", ""), values))
-    return _resolve(node.get("type", ""), values), params
+        if child.tag in _PARAM_TAGS and child.get("name") in wanted:
+            name = child.get("name")
+            params[name] = _read_param(child.tag, name, _resolve(child.get("value", ""), values), itype)
+    return itype, params
+
+
+def resolve_accel_settings(path: Path, defines: dict, **given) -> dict:
+    """accel/traversal/builder/robust: the caller's value where it is not None, else the scene's
+    own bbh_* integrator parameter, else the default (DEFAULT_ACCEL_SETTINGS)."""
+    own_type, own = scene_integrator(path, defines, accel_params=True)
+    scene = own if own_type in BBH_INTEGRATORS else {}
+    out = {}
+    for k in BBH_ACCEL_PARAMS:
+        out[k] = given.get(k) if given.get(k) is not None else scene.get(k, DEFAULT_ACCEL_SETTINGS[k])
+    return out
 
 
 def uses_define(path: Path, name: str) -> bool:
@@ -94,17 +127,30 @@ def uses_define(path: Path, name: str) -> bool:
 
 def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None):
     """Loads an XML scene (Mitsuba's own errors pass through unchanged); res sets $res."""
-    mi = _mitsuba(variant)
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a scene file")
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ValueError(f"{path}: not a Mitsuba XML scene (XML error: {e})") from None
+    if root.tag != "scene":
+        raise ValueError(f"{path}: the XML root element is <{root.tag}>, a Mitsuba scene file needs <scene>")
     params = {k: str(v) for k, v in (defines or {}).items()}
+    for name in params:
+        if not uses_define(path, name):
+            raise ValueError(f"-D {name}: the scene uses no parameter ${name}")
     if res is not None:
         if not uses_define(path, "res"):
             raise ValueError(f"{path}: --res needs a film sized by $res (<integer name=\"width\" value=\"$res\"/>)")
         params["res"] = str(int(res))
     _check_meshes_exist(path, params)
+    mi = _mitsuba(variant)
     scene = mi.load_file(str(path), **params)
+    if not scene.sensors():
+        raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
     scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
     return mi, scene
 
@@ -125,6 +171,15 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
                             if "meshes" in f.parts else "")
                     raise FileNotFoundError(f"{path}: shape '{shape.get('id', shape.get('type'))}' refers to "
                                             f"missing mesh file {f}{hint}")
+                if shape.get("type") == "ply":
+                    # Mitsuba's "invalid PLY header" is lost on the way to Python (its message
+                    # quotes the file's bytes, which are not UTF-8): checked here instead.
+                    with open(f, "rb") as fh:
+                        head = fh.read(4)
+                    if head.rstrip(b"\r\n") != b"ply" and not head.startswith(b"ply\n") and \
+                            not head.startswith(b"ply\r"):
+                        raise ValueError(f"{path}: shape '{shape.get('id', 'ply')}': {f}: invalid PLY header "
+                                         "(the file does not start with 'ply')")
 
 
 def make_integrator(mi, name: str, params: dict, accel="bbh", traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER,
@@ -173,13 +228,25 @@ def parts_report(integrator_obj, name: str, accel_kind: str) -> dict:
     return parts
 
 
-def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel="bbh",
-                traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER, robust=False, seed=0, defines=None) -> RenderResult:
-    """Renders an XML scene; see the module doc for how the integrator is chosen."""
+def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel=None,
+                traversal=None, builder=None, robust=None, seed=0, defines=None) -> RenderResult:
+    """Renders an XML scene; see the module doc for how the integrator is chosen. accel,
+    traversal, builder and robust left at None take the scene's own bbh_* integrator parameters
+    (if its integrator is a bbh_ one), else the defaults (accel bbh, builder sah, traversal wide,
+    robust off). spp None: the scene's sampler's count."""
     import drjit as dr
 
+    from .preflight import check_render_size, check_seed, check_spp
+
     path = Path(path)
+    check_spp(spp, "spp")
+    check_seed(seed)
+    if res is not None and int(res) < 1:
+        raise ValueError(f"res must be at least 1, got {res}")
     mi, scene = load_scene(path, variant, defines, res)
+    settings = resolve_accel_settings(path, defines or {}, accel=accel, traversal=traversal, builder=builder,
+                                      robust=robust)
+    accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
     own_type, own_params = scene_integrator(path, defines or {})
     if integrator is None:
         if own_type in BBH_INTEGRATORS:
@@ -214,13 +281,22 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
         raise ValueError("bbh_cost counts the BBH's own box and triangle tests: it needs accel='bbh'")
     integ = make_integrator(mi, name, params, accel, traversal, builder, robust)
     sensor = scene.sensors()[0]
+    passes = check_render_size(sensor, spp, name)  # refuses spp 0 and renders that cannot fit
     dr.sync_thread()
     start = time.perf_counter()
-    img = mi.render(scene, integrator=integ, spp=int(spp) if spp else 0, seed=int(seed))
-    dr.eval(img)
-    dr.sync_thread()
+    image = None
+    for k, pass_spp in enumerate(passes):
+        # More than one pass only where one would not fit in memory: independent seeds, the
+        # images averaged by their sample counts.
+        img = mi.render(scene, integrator=integ, spp=int(pass_spp), seed=int(seed) + k)
+        dr.eval(img)
+        dr.sync_thread()
+        part = np.array(img, dtype=np.float32)
+        del img
+        if len(passes) > 1:
+            part *= np.float32(pass_spp / sum(passes))
+        image = part if image is None else image + part
     seconds = time.perf_counter() - start
-    image = np.array(img, dtype=np.float32)
     if image.ndim == 2:
         image = image[..., None]
     channels = _channel_names(sensor.film(), image.shape[-1])
@@ -254,7 +330,10 @@ def write_outputs(result: RenderResult, exr_path, png_path=None):
     bmp = mi.Bitmap(result.image, mi.Bitmap.PixelFormat.MultiChannel, result.channels)
     bmp.write(str(exr_path))
     png_path = Path(png_path) if png_path else exr_path.with_suffix(".png")
-    write_png(result.image[..., :3], png_path)
+    image = result.image
+    if image.shape[-1] < 3:  # mono variants (and mono + alpha): grey in all three channels
+        image = np.repeat(image[..., :1], 3, axis=-1)
+    write_png(image[..., :3], png_path)
     return exr_path, png_path
 
 

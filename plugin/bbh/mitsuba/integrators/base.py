@@ -20,11 +20,12 @@ def mis_weight(dr, pdf_a, pdf_b):
 
 def read_common_params(props) -> dict:
     from ...core import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+    from ...params import get_bool
 
     accel = props.get("accel", "bbh")
     traversal = props.get("traversal", SCENE_TRAVERSAL)
     builder = props.get("builder", SCENE_BUILDER)
-    robust = bool(props.get("robust", False))
+    robust = get_bool(props, "robust", False)
     if accel not in ACCELS:
         raise ValueError(f"integrator parameter accel='{accel}': expected one of {', '.join(ACCELS)}")
     if traversal not in TRAVERSALS:

@@ -2,6 +2,8 @@
 Mitsuba's `direct` integrator (parameters emitter_samples, bsdf_samples, hide_emitters)."""
 from __future__ import annotations
 
+from ...params import get_bool
+
 from .base import mis_weight
 
 
@@ -18,7 +20,7 @@ def define(mi, Base):
             self.bsdf_samples = int(props.get("bsdf_samples", shading))
             if self.emitter_samples < 0 or self.bsdf_samples < 0:
                 raise ValueError("bbh_direct: emitter_samples and bsdf_samples must be >= 0")
-            self.hide_emitters = bool(props.get("hide_emitters", False))
+            self.hide_emitters = get_bool(props, "hide_emitters", False, "bbh_direct:")
             total = self.emitter_samples + self.bsdf_samples
             self.frac_lum = self.emitter_samples / total if total else 0.0
             self.frac_bsdf = self.bsdf_samples / total if total else 0.0

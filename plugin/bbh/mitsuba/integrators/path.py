@@ -3,6 +3,8 @@ own `path` integrator step by step (same parameters, same random numbers in the 
 with every ray traced by the chosen accel between Dr.Jit evaluations."""
 from __future__ import annotations
 
+from ...params import get_bool
+
 from .base import mis_weight
 from .wavefront import Wavefront
 
@@ -20,7 +22,7 @@ def define(mi, Base):
             if max_depth < 0 and max_depth != -1:
                 raise ValueError("bbh_path: max_depth must be -1 (infinite) or >= 0")
             self.max_depth = max_depth if max_depth != -1 else 0xFFFFFFFF
-            self.hide_emitters = bool(props.get("hide_emitters", False))
+            self.hide_emitters = get_bool(props, "hide_emitters", False, "bbh_path:")
 
         def sample_primal(self, scene, sampler, ray, active):
             accel = self.accel(scene)

@@ -1,0 +1,88 @@
+"""Checks made before `mi.render`, where Mitsuba would crash or the machine run out of memory:
+sample counts (a count of 0 kills the process with SIGFPE inside Mitsuba), seeds, and the
+memory one wavefront of width x height x spp samples needs."""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+# Peak memory per sample of one wavefront (bytes), measured with VmHWM on llvm_ad_rgb renders
+# of scenes/icosahedron.xml: bbh_path 381 (256^2 x 16 spp) and 366 (512^2 x 16), rounded up;
+# Mitsuba's native path (one megakernel, no wavefront arrays) 8.2, doubled. bbh_* integrators
+# keep every sample's rays, hits and path state as Dr.Jit arrays between bounces.
+BYTES_PER_SAMPLE = {"bbh": 400, "native": 16}
+# Per pixel, whatever the sample count: the film's accumulators and the image copies (float32).
+BYTES_PER_PIXEL = 64
+# Refuse when the estimate exceeds this fraction of the memory available.
+MEMORY_HEADROOM = 0.8
+MAX_SEED = 2**32 - 1  # Mitsuba's seeds are 32-bit
+
+
+def check_spp(spp, name: str = "--spp") -> None:
+    if spp is None:
+        return
+    if isinstance(spp, bool) or int(spp) != spp or int(spp) < 1:
+        raise ValueError(f"{name} must be a whole number of at least 1, got {spp}")
+
+
+def check_seed(seed, name: str = "--seed") -> None:
+    if isinstance(seed, bool) or int(seed) != seed or not 0 <= int(seed) <= MAX_SEED:
+        raise ValueError(f"{name} must be a whole number between 0 and {MAX_SEED}, got {seed}")
+
+
+def available_memory() -> int | None:
+    """Bytes this process may still allocate: MemAvailable, capped by a cgroup v2 limit."""
+    avail = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                avail = int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if limit != "max":
+            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+            room = int(limit) - used
+            avail = room if avail is None else min(avail, room)
+    except (OSError, ValueError):
+        pass
+    if avail is None and hasattr(os, "sysconf"):
+        try:
+            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError):
+            pass
+    return avail
+
+
+def _gb(x: float) -> str:
+    return f"{x / 2**30:.1f} GiB"
+
+
+def render_passes(width: int, height: int, spp: int, integrator: str, available: int | None) -> list[int]:
+    """Samples per pass so that each pass's wavefront fits in `available` bytes; one pass when
+    it fits. Raises ValueError (with the estimate and what is available) when even one sample
+    per pixel does not fit."""
+    per = BYTES_PER_SAMPLE["bbh" if integrator.startswith("bbh_") else "native"]
+    pixels = width * height
+    need = pixels * (spp * per + BYTES_PER_PIXEL)
+    if available is None or need <= MEMORY_HEADROOM * available:
+        return [spp]
+    per_pass = int((MEMORY_HEADROOM * available - pixels * BYTES_PER_PIXEL) // (pixels * per))
+    if per_pass < 1:
+        raise ValueError(
+            f"a {width}x{height} render needs about {_gb(pixels * (per + BYTES_PER_PIXEL))} at 1 sample per pixel "
+            f"({_gb(need)} for {spp} spp in one pass; {integrator}, ~{per} bytes per sample) but only "
+            f"{_gb(available)} of memory is available: use a smaller --res")
+    full, rest = divmod(spp, per_pass)
+    return [per_pass] * full + ([rest] if rest else [])
+
+
+def check_render_size(sensor, spp, integrator: str) -> list[int]:
+    """The samples per pass of a render of this sensor (spp None: its sampler's count)."""
+    count = int(spp) if spp is not None else int(sensor.sampler().sample_count())
+    if count < 1:
+        raise ValueError(f"the scene's sampler has sample_count {count} (is $spp set to 0?): at least 1 sample "
+                         "per pixel is needed")
+    w, h = (int(x) for x in sensor.film().crop_size())
+    return render_passes(w, h, count, integrator, available_memory())
