@@ -164,3 +164,42 @@ def test_node_table_is_in_world_space():
     nt = bbh.BBH(v, f).node_table()
     np.testing.assert_array_equal(nt["lo"][0], v.min(axis=0))
     np.testing.assert_array_equal(nt["hi"][0], v.max(axis=0))
+
+
+def _scaled_scene(folder, scale: float):
+    from pathlib import Path
+
+    ply = Path(__file__).resolve().parents[1] / "scenes" / "assets" / "icosahedron.ply"
+    p = folder / f"scaled_{scale:g}.xml"
+    p.write_text(f'''<scene version="3.0.0">
+<sensor type="perspective"><float name="fov" value="40"/>
+<float name="near_clip" value="{0.01 * scale}"/><float name="far_clip" value="{100 * scale}"/>
+<transform name="to_world"><lookat origin="{0.7 * scale}, {0.9 * scale}, {4 * scale}" target="0,0,0" up="0,1,0"/></transform>
+<sampler type="independent"><integer name="sample_count" value="1"/></sampler>
+<film type="hdrfilm"><integer name="width" value="24"/><integer name="height" value="24"/>
+<rfilter type="box"/></film></sensor>
+<shape type="ply"><string name="filename" value="{ply}"/>
+<transform name="to_world"><scale value="{scale}"/></transform></shape></scene>''')
+    return p
+
+
+# Beyond ~1e20 Mitsuba's own perspective camera produces NaN rays (its look-at transform
+# overflows), so a render cannot go further; the core is tested to 1e30 above.
+@pytest.mark.parametrize("scale", [1e-15, 1e13, 1e19])
+def test_render_of_a_scaled_scene_is_the_scaled_render(tmp_path, scale):
+    """`bbh render` of the icosahedron scaled by 1e13 wrote an empty image (exit 0). Now bbh_depth
+    of the scene scaled by s sees the same pixels as at scale 1, at s times the depth; at scale
+    1 it matches Mitsuba's own depth integrator. (Mitsuba's depth itself returns inf at 1e13.)"""
+    from bbh.mitsuba.render import render_file
+
+    unit = render_file(_scaled_scene(tmp_path, 1.0), integrator="bbh_depth").image[..., 0]
+    native = render_file(_scaled_scene(tmp_path, 1.0), integrator="depth").image[..., 0]
+    hit = native > 0
+    assert hit.mean() > 0.1
+    np.testing.assert_array_equal(unit > 0, hit)
+    np.testing.assert_allclose(unit[hit], native[hit], rtol=1e-5)
+    scaled = render_file(_scaled_scene(tmp_path, scale), integrator="bbh_depth").image[..., 0]
+    np.testing.assert_array_equal(scaled > 0, hit)
+    # Mitsuba's camera rays at another scale are not exact copies (its transforms round
+    # differently): depths agree to ~6e-5 on this scene, not to float32 rounding.
+    np.testing.assert_allclose(scaled[hit] / scale, unit[hit], rtol=1e-3)
