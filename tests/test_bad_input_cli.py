@@ -49,6 +49,7 @@ def files(tmp_path_factory):
         "badbool": scene_text('<integrator type="bbh_path"><string name="robust" value="no"/></integrator>' + ICO),
         "badhide": scene_text('<integrator type="bbh_path"><string name="hide_emitters" value="yes"/>'
                               '</integrator>' + ICO),
+        "unknown": scene_text('<integrator type="bbh_path"><string name="counters" value="no"/></integrator>' + ICO),
         "empty": "",
         "text": "hello, not XML",
     }
@@ -96,6 +97,7 @@ RENDER_CASES = [
     (["{d}/badbool.xml"], ["robust='no'", "boolean"]),
     (["{d}/badhide.xml"], ["badhide.xml", "hide_emitters", "boolean"]),
     (["{d}/volpath.xml"], ["volpath", "no bbh_ twin"]),
+    (["{d}/unknown.xml"], ["unknown.xml", "unreferenced property", "counters"]),
     (["{d}/ok.xml", "--spp", "0"], ["--spp", "at least 1"]),
     (["{d}/ok.xml", "--spp", "-1"], ["--spp", "at least 1"]),
     (["{d}/ok.xml", "--res", "0"], ["--res", "at least 1"]),
@@ -252,3 +254,18 @@ def test_report_unknown_section(capfd, tmp_path):
                                           (["--tracers", "nope"], ["nope"]), (["--seed", "-1"], ["--seed"])])
 def test_stability_errors(capfd, argv, needles):
     assert_one_line_error(*run_cli(["stability", "--case", "quad_diagonal", *argv], capfd), "stability", *needles)
+
+
+def test_nanobind_signature_dump_is_reduced_to_one_line(capfd, monkeypatch):
+    """A value that slips past the checks into C++ gives nanobind's many-line signature dump:
+    the CLI prints its first line only."""
+    from bbh import _core
+    from bbh.cli import bench as bench_cli
+
+    def call_with_bad_type(args):
+        _core.article_rays(-1, 0, 0.0, 0.0, 0.0, 1.0, None, None, 0)
+
+    monkeypatch.setattr(bench_cli, "run", call_with_bad_type)
+    rc, out, err = run_cli(["bench", "--rays", "10"], capfd)
+    assert_one_line_error(rc, out, err, "bench", "incompatible function arguments")
+    assert len(err.splitlines()) == 1

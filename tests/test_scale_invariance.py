@@ -14,7 +14,9 @@ import pytest
 import bbh
 from bbh.meshes import bounding_sphere
 
-SCALES = (1e-30, 1e-15, 1e-5, 1.0, 1e5, 1e13, 1e30)
+# The issue's scales, and the ends of float32's normal range (at 1e38 every ray missed before).
+# Below ~1e-35 the mesh's own coordinates and t become subnormal: float32 cannot hold them.
+SCALES = (1e-35, 1e-30, 1e-15, 1e-5, 1.0, 1e5, 1e13, 1e30, 1e38)
 MESHES = ("ico", "suzanne", "bunny")
 RAYS = {"ico": 20_000, "suzanne": 20_000, "bunny": 2_000}  # the bunny's float64 reference is slow
 

@@ -61,6 +61,9 @@ def describe(exc: BaseException) -> str:
         msg = f"missing {exc}"
     else:
         msg = str(exc) or type(exc).__name__
+    if isinstance(exc, TypeError) and "incompatible function arguments" in msg:
+        # nanobind's dump of every overload's signature: the first line says what was called.
+        msg = msg.splitlines()[0] + " (a value out of the range or of the type the C++ core takes)"
     msg = " ".join(msg.split())  # one line
     if isinstance(exc, MemoryError):
         msg = "out of memory" + (f": {msg}" if msg != "MemoryError" else "")
