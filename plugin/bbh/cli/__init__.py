@@ -7,6 +7,8 @@ import os
 import sys
 
 from ..data import MESH_DIR_ENV, MESH_OPTION
+from . import errors as _errors
+from .errors import DEBUG_ENV, debug_enabled
 
 # Subcommand modules, in the order --help lists them.
 SUBCOMMANDS = ["bench", "render", "diff", "report", "stability"]
@@ -21,10 +23,14 @@ def build_parser() -> argparse.ArgumentParser:
                         help=f"folder of the third-party meshes (bunny.ply, suzanne.obj) that named meshes and the "
                              f"scenes' meshes/ files come from (sets ${MESH_DIR_ENV}; default: ${MESH_DIR_ENV}, "
                              f"else scenes/meshes of the project scenes)")
+    debug_help = f"print the full traceback of an error (also: {DEBUG_ENV}=1)"
+    parser.add_argument("--debug", action="store_true", help=debug_help)
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in SUBCOMMANDS:
         importlib.import_module(f"{__name__}.{name}").register(sub)
+    for p in sub.choices.values():  # `bbh render --debug ...` as well as `bbh --debug render ...`
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS, help=debug_help)
     return parser
 
 
@@ -34,9 +40,13 @@ def main(argv=None) -> int:
         os.environ[MESH_DIR_ENV] = args.mesh_dir  # read by bbh.data.mesh_dir, here and in child processes
     try:
         return int(args.func(args) or 0)
-    except (ValueError, FileNotFoundError) as e:
-        print(f"bbh {args.command}: error: {e}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        print(f"bbh {args.command}: interrupted", file=sys.stderr)
+        return 130
+    except Exception as e:
+        if debug_enabled(args):
+            raise
+        return _errors.report(args.command, e)
 
 
 if __name__ == "__main__":

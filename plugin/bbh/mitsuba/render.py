@@ -25,6 +25,7 @@ from ..data import mesh_dir, missing_mesh_message, scene_dir
 from ..names import ACCELS, BUILDERS, INTEGRATORS as BBH_INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from ..names import TWINS, check_name
 from .scene_load import load_scene_edited
+from ..params import parse_bool
 from .scene_parts import scene_pieces
 from .shape_plugin import available as plugin_available, supports_variant
 from .variants import use_variant
@@ -33,9 +34,13 @@ from .variants import use_variant
 # (bbh.data.mesh_dir: bbh --meshes DIR or $BBH_MESH_DIR), its assets/<file> in the project scenes.
 MESH_PREFIX = "meshes"
 # Mitsuba's <integer>/<float>/<boolean>/<string> elements and how to read their values.
-_PARAM_TAGS = {"integer": int, "float": float, "boolean": lambda s: s.strip().lower() == "true", "string": str}
+_PARAM_TAGS = {"integer": int, "float": float, "boolean": None, "string": str}
 # Parameters of a Mitsuba integrator that mean the same for its twin.
 _TWIN_PARAMS = {"max_depth", "rr_depth", "hide_emitters", "emitter_samples", "bsdf_samples", "shading_samples"}
+# Parameters of a bbh_* integrator in the scene that choose the accel; the scene's own values
+# are used unless the caller sets them (render_file's accel/traversal/builder/robust).
+BBH_ACCEL_PARAMS = ("accel", "traversal", "builder", "robust")
+DEFAULT_ACCEL_SETTINGS = {"accel": "bbh", "traversal": SCENE_TRAVERSAL, "builder": SCENE_BUILDER, "robust": False}
 
 
 @dataclass
@@ -63,8 +68,19 @@ def _resolve(value: str, values: dict) -> str:
     return re.sub(r"\$(\w+)", lambda m: str(values.get(m.group(1), m.group(0))), value)
 
 
-def scene_integrator(path: Path, defines: dict) -> tuple[str | None, dict]:
-    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved)."""
+def _read_param(tag: str, name: str, text: str, itype: str):
+    where = f"integrator {itype}: parameter"
+    if tag == "boolean" or (tag == "string" and name == "robust"):
+        return parse_bool(text, name, where)
+    try:
+        return _PARAM_TAGS[tag](text)
+    except ValueError:
+        raise ValueError(f"{where} {name}={text!r}: expected an {tag}") from None
+
+
+def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> tuple[str | None, dict]:
+    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved).
+    With accel_params, the bbh_* accel settings (BBH_ACCEL_PARAMS) it sets, instead."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
@@ -73,12 +89,25 @@ def scene_integrator(path: Path, defines: dict) -> tuple[str | None, dict]:
     node = root.find("integrator")
     if node is None:
         return None, {}
+    itype = _resolve(node.get("type", ""), values)
+    wanted = set(BBH_ACCEL_PARAMS) if accel_params else _TWIN_PARAMS
     params = {}
     for child in node:
-        reader = _PARAM_TAGS.get(child.tag)
-        if reader and child.get("name") in _TWIN_PARAMS:
-            params[child.get("name")] = reader(_resolve(child.get("value", ""), values))
-    return _resolve(node.get("type", ""), values), params
+        if child.tag in _PARAM_TAGS and child.get("name") in wanted:
+            name = child.get("name")
+            params[name] = _read_param(child.tag, name, _resolve(child.get("value", ""), values), itype)
+    return itype, params
+
+
+def resolve_accel_settings(path: Path, defines: dict, **given) -> dict:
+    """accel/traversal/builder/robust: the caller's value where it is not None, else the scene's
+    own bbh_* integrator parameter, else the default (DEFAULT_ACCEL_SETTINGS)."""
+    own_type, own = scene_integrator(path, defines, accel_params=True)
+    scene = own if own_type in BBH_INTEGRATORS else {}
+    out = {}
+    for k in BBH_ACCEL_PARAMS:
+        out[k] = given.get(k) if given.get(k) is not None else scene.get(k, DEFAULT_ACCEL_SETTINGS[k])
+    return out
 
 
 def uses_define(path: Path, name: str) -> bool:
@@ -91,14 +120,27 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
     Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
     for_integrators: the scene is for the bbh_* integrators (which refuse instances and media)."""
-    mi = use_variant(variant, batch=for_integrators)
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a scene file")
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as e:
+        raise ValueError(f"{path}: not a Mitsuba XML scene (XML error: {e})") from None
+    if root.tag != "scene":
+        raise ValueError(f"{path}: the XML root element is <{root.tag}>, a Mitsuba scene file needs <scene>")
     params = {k: str(v) for k, v in (defines or {}).items()}
+    for name in params:
+        if not uses_define(path, name):
+            raise ValueError(f"-D {name}: the scene uses no parameter ${name}")
     _check_meshes_exist(path, params)
+    mi = use_variant(variant, batch=for_integrators)
     _add_search_paths(mi)
     scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes)
+    if not scene.sensors():
+        raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
     if for_integrators:
         scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
     return mi, scene, edits
@@ -123,6 +165,15 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
                             missing_mesh_message(Path(rel).name)
                     raise FileNotFoundError(f"{path}: shape '{shape.get('id', shape.get('type'))}' refers to "
                                             f"missing mesh file {f}{hint}")
+                if shape.get("type") == "ply":
+                    # Mitsuba's "invalid PLY header" is lost on the way to Python (its message
+                    # quotes the file's bytes, which are not UTF-8): checked here instead.
+                    with open(f, "rb") as fh:
+                        head = fh.read(4)
+                    if head.rstrip(b"\r\n") != b"ply" and not head.startswith(b"ply\n") and \
+                            not head.startswith(b"ply\r"):
+                        raise ValueError(f"{path}: shape '{shape.get('id', 'ply')}': {f}: invalid PLY header "
+                                         "(the file does not start with 'ply')")
 
 
 def find_scene_file(scene_path: Path, rel: str) -> Path | None:
@@ -235,16 +286,30 @@ def choose_route(variant: str, own_type: str | None, integrator: str | None) -> 
     return "plugin"
 
 
-def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel="bbh",
-                traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER, robust=False, seed=0, defines=None) -> RenderResult:
-    """Renders an XML scene; see the module doc for the two routes and how the integrator is chosen."""
+def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel=None,
+                traversal=None, builder=None, robust=None, seed=0, defines=None) -> RenderResult:
+    """Renders an XML scene; see the module doc for the two routes and how the integrator is
+    chosen. accel, traversal, builder and robust left at None take the scene's own bbh_*
+    integrator parameters (if its integrator is a bbh_ one), else the defaults (accel bbh, builder
+    sah, traversal wide, robust off). spp None: the scene's sampler's count."""
+    from .preflight import check_seed, check_spp
+
     path = Path(path)
+    check_spp(spp, "spp")
+    check_seed(seed)
+    if res is not None and int(res) < 1:
+        raise ValueError(f"res must be at least 1, got {res}")
+    if path.is_dir():
+        raise ValueError(f"{path} is a directory, not a scene file")
+    if not path.is_file():
+        raise FileNotFoundError(f"scene file not found: {path}")
+    settings = resolve_accel_settings(path, defines or {}, accel=accel, traversal=traversal, builder=builder,
+                                      robust=robust)
+    accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
     # Checked here: errors raised inside a constructor reach us wrapped by Mitsuba.
     check_name("accel", accel, ACCELS)
     check_name("traversal", traversal, TRAVERSALS)
     check_name("builder", builder, BUILDERS)
-    if not path.is_file():
-        raise FileNotFoundError(f"scene file not found: {path}")
     own_type, own_params = scene_integrator(path, defines or {})
     if choose_route(variant, own_type, integrator) == "plugin":
         return _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
@@ -263,16 +328,27 @@ def carried_params(name: str, own_params: dict) -> dict:
     return {k: v for k, v in own_params.items() if k in ("max_depth", "rr_depth", "hide_emitters")}
 
 
-def _timed_render(mi, scene, integrator, seed):
+def _timed_render(mi, scene, integrator, seed, spp, name):
+    """The render's image and wall-clock seconds. More than one pass only where one would not fit
+    in memory (preflight.check_render_size): independent seeds, averaged by sample counts."""
     import drjit as dr
 
+    from .preflight import check_render_size
+
+    passes = check_render_size(scene.sensors()[0], spp, name)  # refuses spp 0 and renders that cannot fit
     dr.sync_thread()
     start = time.perf_counter()
-    img = mi.render(scene, integrator=integrator, seed=int(seed))
-    dr.eval(img)
-    dr.sync_thread()
+    image = None
+    for k, pass_spp in enumerate(passes):
+        img = mi.render(scene, integrator=integrator, spp=int(pass_spp), seed=int(seed) + k)
+        dr.eval(img)
+        dr.sync_thread()
+        part = np.array(img, dtype=np.float32)
+        del img
+        if len(passes) > 1:
+            part *= np.float32(pass_spp / sum(passes))
+        image = part if image is None else image + part
     seconds = time.perf_counter() - start
-    image = np.array(img, dtype=np.float32)
     return (image[..., None] if image.ndim == 2 else image), seconds
 
 
@@ -287,7 +363,7 @@ def _render_plugin_route(path, integrator, own_type, own_params, spp, res, varia
     else:
         integ = mi.load_dict({"type": integrator, **carried_params(integrator, own_params)})
     name = integrator or own_type or "path"
-    image, seconds = _timed_render(mi, scene, integ, seed)
+    image, seconds = _timed_render(mi, scene, integ, seed, spp, name)
     channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
     parts = plugin_parts_report(scene, edits, name, accel, traversal, builder, robust)
     return RenderResult(image=image, channels=channels, seconds=seconds, rays=None, parts=parts, integrator=name,
@@ -336,7 +412,7 @@ def _render_integrator_route(path, integrator, own_type, own_params, spp, res, v
         raise ValueError("bbh_cost counts the BBH's own box and triangle tests: it needs accel='bbh'")
     mi, scene, _ = load_scene(path, variant, defines, res, spp)
     integ = make_integrator(mi, name, params, accel, traversal, builder, robust)
-    image, seconds = _timed_render(mi, scene, integ, seed)
+    image, seconds = _timed_render(mi, scene, integ, seed, spp, name)
     channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
     acc = getattr(integ, "_accel", None)
     timings = {"route": "integrators"}
@@ -370,7 +446,10 @@ def write_outputs(result: RenderResult, exr_path, png_path=None):
     bmp = mi.Bitmap(result.image, mi.Bitmap.PixelFormat.MultiChannel, result.channels)
     bmp.write(str(exr_path))
     png_path = Path(png_path) if png_path else exr_path.with_suffix(".png")
-    write_png(result.image[..., :3], png_path)
+    image = result.image
+    if image.shape[-1] < 3:  # mono variants (and mono + alpha): grey in all three channels
+        image = np.repeat(image[..., :1], 3, axis=-1)
+    write_png(image[..., :3], png_path)
     return exr_path, png_path
 
 

@@ -22,6 +22,10 @@ def use_variant(variant: str = DEFAULT_VARIANT, batch: bool = True):
     if variant not in mi.variants():
         raise ValueError(f"unknown Mitsuba variant '{variant}' (available: {', '.join(mi.variants())})")
     if mi.variant() != variant:
-        mi.set_variant(variant)
+        try:
+            mi.set_variant(variant)
+        except (ImportError, RuntimeError) as e:  # e.g. a cuda_* variant without a GPU
+            first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+            raise ValueError(f"variant '{variant}' cannot be used on this machine ({first})") from e
     register(mi)
     return mi
