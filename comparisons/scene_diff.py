@@ -193,7 +193,9 @@ def diff_plugin_route(path, seed, replicates, common) -> dict:
     return out
 
 
-def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust, defines=None):
+def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust, defines=None,
+                twins=True):
+    """twins: the scene's integrator has a bbh_ twin, so bbh_path/bbh_direct are compared too."""
     from bbh.mitsuba.render import render_file
 
     common = dict(res=res, spp=spp, variant=variant, traversal=traversal, builder=builder, robust=robust,
@@ -201,6 +203,8 @@ def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, r
     out, images = {}, {}
     if supports_variant(variant):
         out.update(diff_plugin_route(path, seed, replicates, common))
+    if not twins:
+        return out, images, None
     for integ in SHADING_INTEGRATORS:
         a = render_file(path, integrator=integ, accel="bbh", seed=seed, **common).image
         b = render_file(path, integrator=integ, accel="mitsuba", seed=seed, **common).image
@@ -238,10 +242,11 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
     own_type, _ = scene_integrator(path, defines or {})
-    if own_type is not None and own_type not in TWINS and own_type not in BBH_INTEGRATORS:
+    twins = own_type is None or own_type in TWINS or own_type in BBH_INTEGRATORS
+    if not twins and not supports_variant(variant):
         raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin (twins exist for "
-                         f"{', '.join(TWINS)}): bbh diff compares bbh_path and bbh_direct with Mitsuba's path "
-                         "and would not test what this scene renders with")
+                         f"{', '.join(TWINS)}) and the {variant} variant cannot use the bbh shape plugin: "
+                         "bbh diff would not test what this scene renders with")
     out_dir.mkdir(parents=True, exist_ok=True)
     mi, scene, _ = load_scene(path, variant, defines, res)
     accel = BBHSceneAccel(scene, mi, builder=builder, traversal=traversal, robust=robust)
@@ -251,23 +256,32 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     hits, classes = diff_hits(mi, dr, scene, accel, rays)
     step(1)
     images, imgs, p_map = diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust,
-                                      defines)
+                                      defines, twins=twins)
     step(1)
     stem = path.stem
-    figures = [
-        str(accel_diff_figure(imgs["bbh_path"], out_dir / f"{stem}_bbh_path_accel_diff.png",
-                              f"{stem}: |bbh_path accel=bbh - accel=mitsuba|")),
-        str(accel_diff_figure(imgs["bbh_direct"], out_dir / f"{stem}_bbh_direct_accel_diff.png",
-                              f"{stem}: |bbh_direct accel=bbh - accel=mitsuba|")),
-        str(p_value_figure(p_map, out_dir / f"{stem}_path_vs_native_pvalues.png",
-                           f"{stem}: bbh_path vs path, -log10 p per tile")),
-        str(hit_class_figure(classes["primary"].reshape(h, w), out_dir / f"{stem}_primary_hit_disagreements.png",
-                             f"{stem}: primary-ray disagreements vs Mitsuba")),
-    ]
+    figures = []
+    if twins:
+        figures = [
+            str(accel_diff_figure(imgs["bbh_path"], out_dir / f"{stem}_bbh_path_accel_diff.png",
+                                  f"{stem}: |bbh_path accel=bbh - accel=mitsuba|")),
+            str(accel_diff_figure(imgs["bbh_direct"], out_dir / f"{stem}_bbh_direct_accel_diff.png",
+                                  f"{stem}: |bbh_direct accel=bbh - accel=mitsuba|")),
+            str(p_value_figure(p_map, out_dir / f"{stem}_path_vs_native_pvalues.png",
+                               f"{stem}: bbh_path vs path, -log10 p per tile")),
+        ]
+    figures.append(str(hit_class_figure(classes["primary"].reshape(h, w),
+                                        out_dir / f"{stem}_primary_hit_disagreements.png",
+                                        f"{stem}: primary-ray disagreements vs Mitsuba")))
     step(1)
     passed = all(s["passed"] for s in hits.values()) and all(s["passed"] for s in images.values())
-    compared = (f"the scene's integrator {own_type or 'none (path assumed)'}; images: bbh_path and bbh_direct "
-                "(accel=bbh vs accel=mitsuba), bbh_path vs Mitsuba's path")
+    images_compared = []
+    if supports_variant(variant):
+        images_compared.append(f"{own_type or 'path'} over bbh shapes vs over Mitsuba's meshes")
+    if twins:
+        images_compared.append("bbh_path and bbh_direct (accel=bbh vs accel=mitsuba), bbh_path vs Mitsuba's path")
+    else:
+        images_compared.append(f"no bbh_ twin of {own_type}: the bbh_* integrator comparisons are left out")
+    compared = f"the scene's integrator {own_type or 'none (path assumed)'}; images: " + "; ".join(images_compared)
     return {"scene": str(path), "res": res, "spp": spp, "seed": seed, "replicates": replicates,
             "compared": compared,
             "accel": {"triangles": accel.triangle_count, "builder": builder, "traversal": traversal,

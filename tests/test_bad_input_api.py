@@ -86,9 +86,9 @@ def test_check_int_range(value):
 
 def test_integrator_string_booleans_are_parsed_strictly():
     import bbh.mitsuba  # noqa: F401
-    from bbh.mitsuba.render import _mitsuba
+    from bbh.mitsuba.variants import use_variant
 
-    mi = _mitsuba("llvm_ad_rgb")
+    mi = use_variant("llvm_ad_rgb")
     assert mi.load_dict({"type": "bbh_path", "robust": "false"}).params["robust"] is False
     assert mi.load_dict({"type": "bbh_path", "robust": "true"}).params["robust"] is True
     assert mi.load_dict({"type": "bbh_path", "robust": True}).params["robust"] is True
@@ -182,9 +182,9 @@ def test_render_in_passes_matches_the_sample_count(tmp_path, monkeypatch):
     from bbh.mitsuba.render import render_file
 
     scene = ROOT / "scenes" / "icosahedron.xml"
-    one = render_file(scene, res=16, spp=8)
+    one = render_file(scene, res=16, spp=8, integrator="bbh_path")  # the wavefront route: ~400 bytes/sample
     monkeypatch.setattr(preflight, "available_memory", lambda: int(16 * 16 * (3 * 400 + 64) / 0.8) + 1)
-    split = render_file(scene, res=16, spp=8)
+    split = render_file(scene, res=16, spp=8, integrator="bbh_path")
     assert split.rays > 0 and abs(split.rays - one.rays) < 0.2 * one.rays
     assert abs(split.image.mean() - one.image.mean()) < 0.15 * one.image.mean()
 

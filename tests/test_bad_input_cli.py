@@ -88,7 +88,7 @@ RENDER_CASES = [
     (["{d}/nosensor.xml"], ["nosensor.xml", "no <sensor>"]),
     (["{d}/typo.xml"], ["Plugin \"pth\" not found"]),
     (["{d}/bsdftypo.xml"], ["Plugin \"difuse\" not found"]),
-    (["{d}/ok.xml", "-D", "max_depth=abc"], ["ok.xml", "could not parse integer value \"abc\""]),
+    (["{d}/ok.xml", "-D", "max_depth=abc"], ["ok.xml", "max_depth='abc'", "expected an integer"]),
     (["{d}/ok.xml", "-D", "nothere=3"], ["-D nothere", "$nothere"]),
     (["{d}/ok.xml", "-D", "=3"], ["-D expects name=value"]),
     (["{d}/plyg.xml"], ["garbage.ply", "invalid PLY header"]),
@@ -96,7 +96,7 @@ RENDER_CASES = [
     (["{d}/badtrav.xml"], ["traversal='sideways'"]),
     (["{d}/badbool.xml"], ["robust='no'", "boolean"]),
     (["{d}/badhide.xml"], ["badhide.xml", "hide_emitters", "boolean"]),
-    (["{d}/volpath.xml"], ["volpath", "no bbh_ twin"]),
+    (["{d}/volpath.xml"], []),  # no bbh_ twin: renders with volpath over bbh shapes (the plugin route)
     (["{d}/unknown.xml"], ["unknown.xml", "unreferenced property", "counters"]),
     (["{d}/ok.xml", "--spp", "0"], ["--spp", "at least 1"]),
     (["{d}/ok.xml", "--spp", "-1"], ["--spp", "at least 1"]),
@@ -117,7 +117,7 @@ RENDER_CASES = [
 def test_render_errors(files, capfd, argv, needles, tmp_path):
     argv = ["render"] + [a.format(d=files) for a in argv]
     if "-o" not in argv:
-        argv += ["-o", tmp_path / "out.exr"]
+        argv += ["-o", str(tmp_path / "out.exr")]
     if not needles:  # rows that must render (the path is fine)
         (files / "adir.exr").mkdir(exist_ok=True) if argv[-1].endswith("adir.exr") else None
         rc, out, err = run_cli(argv, capfd)
@@ -181,7 +181,6 @@ def test_cli_entry_point_prints_no_traceback(files):
 
 
 DIFF_CASES = [
-    (["{d}/volpath.xml"], ["volpath", "no bbh_ twin"]),
     (["{d}/ok.xml", "--seed", "-1"], ["--seed"]),
     (["{d}/ok.xml", "--res", "4"], ["--res", "at least 8"]),
     (["{d}/ok.xml", "--replicates", "1"], ["--replicates"]),
@@ -196,6 +195,22 @@ def test_diff_errors(files, capfd, argv, needles, tmp_path):
     if "--out" not in argv:
         argv += ["--out", tmp_path / "diff"]
     assert_one_line_error(*run_cli(["diff", *argv], capfd), "diff", *needles)
+
+
+def test_diff_of_a_scene_without_twin_says_what_it_compared(files, tmp_path):
+    """volpath has no bbh_ twin: the diff compares volpath over both tracers and says that the
+    bbh_* comparisons were left out, instead of passing on integrators the scene does not use."""
+    import json
+
+    from bbh.cli import main
+
+    out = tmp_path / "diff"
+    rc = main(["diff", str(files / "volpath.xml"), "--res", "8", "--spp", "2", "--replicates", "2",
+               "--random-rays", "64", "--out", str(out), "--json"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert rc == 0 and summary["passed"]
+    assert "no bbh_ twin of volpath" in summary["compared"]
+    assert list(summary["images"]) == ["volpath over bbh shapes vs over Mitsuba's meshes (same seed)"]
 
 
 BENCH_CASES = [

@@ -78,13 +78,21 @@ def _read_param(tag: str, name: str, text: str, itype: str):
         raise ValueError(f"{where} {name}={text!r}: expected an {tag}") from None
 
 
-def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> tuple[str | None, dict]:
-    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved).
-    With accel_params, the bbh_* accel settings (BBH_ACCEL_PARAMS) it sets, instead."""
+def scene_root(path: Path):
+    """The XML root of a scene file, with clear errors for what is not a Mitsuba scene."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
-        raise ValueError(f"{path}: XML error: {e}") from None
+        raise ValueError(f"{path}: not a Mitsuba XML scene (XML error: {e})") from None
+    if root.tag != "scene":
+        raise ValueError(f"{path}: the XML root element is <{root.tag}>, a Mitsuba scene file needs <scene>")
+    return root
+
+
+def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> tuple[str | None, dict]:
+    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved).
+    With accel_params, the bbh_* accel settings (BBH_ACCEL_PARAMS) it sets, instead."""
+    root = scene_root(path)
     values = {**_xml_defaults(root), **{k: str(v) for k, v in defines.items()}}
     node = root.find("integrator")
     if node is None:
@@ -95,7 +103,10 @@ def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> t
     for child in node:
         if child.tag in _PARAM_TAGS and child.get("name") in wanted:
             name = child.get("name")
-            params[name] = _read_param(child.tag, name, _resolve(child.get("value", ""), values), itype)
+            try:
+                params[name] = _read_param(child.tag, name, _resolve(child.get("value", ""), values), itype)
+            except ValueError as e:
+                raise ValueError(f"{path}: {e}") from None
     return itype, params
 
 
@@ -125,12 +136,7 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
         raise ValueError(f"{path} is a directory, not a scene file")
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as e:
-        raise ValueError(f"{path}: not a Mitsuba XML scene (XML error: {e})") from None
-    if root.tag != "scene":
-        raise ValueError(f"{path}: the XML root element is <{root.tag}>, a Mitsuba scene file needs <scene>")
+    scene_root(path)
     params = {k: str(v) for k, v in (defines or {}).items()}
     for name in params:
         if not uses_define(path, name):
@@ -157,7 +163,8 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
         for s in shape.findall("string"):
             if s.get("name") == "filename":
                 rel = _resolve(s.get("value", ""), values)
-                if find_scene_file(path, rel) is None:
+                f = find_scene_file(path, rel)
+                if f is None:
                     f = path.parent / rel
                     hint = ""
                     if Path(rel).parts[:1] == (MESH_PREFIX,):
@@ -303,14 +310,14 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
         raise ValueError(f"{path} is a directory, not a scene file")
     if not path.is_file():
         raise FileNotFoundError(f"scene file not found: {path}")
-    settings = resolve_accel_settings(path, defines or {}, accel=accel, traversal=traversal, builder=builder,
-                                      robust=robust)
-    accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
-    # Checked here: errors raised inside a constructor reach us wrapped by Mitsuba.
-    check_name("accel", accel, ACCELS)
-    check_name("traversal", traversal, TRAVERSALS)
-    check_name("builder", builder, BUILDERS)
+    given = {"accel": accel, "traversal": traversal, "builder": builder, "robust": robust}
+    settings = resolve_accel_settings(path, defines or {}, **given)
     own_type, own_params = scene_integrator(path, defines or {})
+    # Checked here: errors raised inside a constructor reach us wrapped by Mitsuba.
+    for kind, allowed in (("accel", ACCELS), ("traversal", TRAVERSALS), ("builder", BUILDERS)):
+        where = "" if given[kind] is not None else f"{path}: integrator {own_type}: {kind}={settings[kind]!r}: "
+        check_name(kind, settings[kind], allowed, where)
+    accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
     if choose_route(variant, own_type, integrator) == "plugin":
         return _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
                                     builder, robust, seed, defines)
