@@ -190,8 +190,12 @@ NB_MODULE(_core, m) {
              std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
              Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, std::optional<Out1<uint32_t>> box_tests,
              std::optional<Out1<uint32_t>> tri_tests, int traversal, bool any_hit, bool robust, bool counters,
-             int threads) {
+             int threads, std::optional<nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>> active) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
+              if (active) {
+                  if (int64_t(active->shape(0)) != rays.count) throw nb::value_error("active has the wrong length");
+                  rays.active = active->data();
+              }
               bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
               if (box_tests) out.box_tests = checked_out(*box_tests, rays.count, "box_tests");
               if (tri_tests) out.tri_tests = checked_out(*tri_tests, rays.count, "tri_tests");
@@ -206,7 +210,8 @@ NB_MODULE(_core, m) {
           },
           "tree"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
           "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "box_tests"_a.none(),
-          "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a, "threads"_a);
+          "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a, "threads"_a,
+          "active"_a.none() = nb::none());
 
     m.def("bench_article",
           [](Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,

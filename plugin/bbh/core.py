@@ -182,21 +182,26 @@ class BBH:
 
     def trace(self, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur",
               counters: bool = False, robust: bool = False, any_hit: bool = False,
-              threads: int | None = None) -> Hits:
+              threads: int | None = None, active=None) -> Hits:
         """Traces rays; origins and directions are (N, 3) arrays or Dr.Jit 3-vectors.
 
         Hits are accepted for tmin < t < tmax (defaults 0 and inf; scalars or per-ray arrays).
         Rays with a NaN/inf component or a zero direction miss. Directions need not be
         normalized: t is in units of the direction's length. With any_hit the first hit
         found in range is returned (shadow rays), not necessarily the closest.
+        active: optional per-ray mask (bool array or Dr.Jit Bool); inactive rays are reported
+        as misses and cost no box or triangle test (as do rays with tmax <= tmin).
         """
         tid = traversal_id(traversal)
         if _on_cuda_device(origins) or _on_cuda_device(directions):
             from . import cuda
 
+            if active is not None:
+                raise ValueError("active masks are supported on the CPU only; mask CUDA rays with tmax <= tmin")
             return cuda.trace(self, origins, directions, tmin, tmax, traversal=traversal, counters=counters,
                               robust=robust, any_hit=any_hit)
         o, d, n = _ray_components(origins, directions)
+        mask = _active_mask(active, n)
         t = np.empty(n, np.float32)
         u = np.empty(n, np.float32)
         v = np.empty(n, np.float32)
@@ -206,12 +211,33 @@ class BBH:
         totals = _core.trace(
             self._tree, *o, *d,
             *_range_args(tmin, tmax, n),
-            t, u, v, prim, box, tri, tid, bool(any_hit), bool(robust), bool(counters), _threads(threads))
+            t, u, v, prim, box, tri, tid, bool(any_hit), bool(robust), bool(counters), _threads(threads), mask)
         return Hits(t, prim, u, v, box, tri, totals)
 
     def __repr__(self) -> str:
         return (f"BBH(triangles={self.tri_count}, builder='{self.builder}', nodes={self.node_count}, "
                 f"depth={self.depth}, memory={self.memory_bytes / 1e6:.2f} MB)")
+
+
+def _active_mask(active, n: int):
+    """A contiguous uint8 view of the per-ray active mask (None: all rays active)."""
+    if active is None:
+        return None
+    if _is_drjit(active):
+        import drjit as dr
+
+        dr.eval(active)
+        active = np.from_dlpack(active)
+    arr = np.asarray(active)
+    if arr.shape == (1,) and n != 1:
+        arr = np.broadcast_to(arr, (n,))
+    if arr.shape != (n,):
+        raise ValueError(f"active must have shape ({n},), got {arr.shape}")
+    if arr.dtype == np.bool_:
+        arr = arr.view(np.uint8) if arr.flags.c_contiguous else arr.astype(np.uint8)
+    elif arr.dtype != np.uint8:
+        arr = (arr != 0).astype(np.uint8)
+    return np.ascontiguousarray(arr)
 
 
 def _threads(threads) -> int:

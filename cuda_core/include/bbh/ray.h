@@ -27,12 +27,14 @@ BBH_HD float safe_inverse(float x) {
 }
 
 // A ray is traced only when every component is finite, the direction is not zero and
-// tmin <= tmax (tmax may be +inf). Anything else misses by definition.
+// tmin < tmax (tmax may be +inf). Anything else misses by definition and costs no box test:
+// hits are accepted for tmin < t < tmax only, so tmin == tmax (the integrators' way of masking
+// a lane: maxt = 0) or tmax = -inf can never hit and is the "no work" signal.
 BBH_HD bool ray_is_valid(Vec3 o, Vec3 d, float tmin, float tmax) {
     bool finite = is_finite(o.x) && is_finite(o.y) && is_finite(o.z) && is_finite(d.x) &&
                   is_finite(d.y) && is_finite(d.z) && is_finite(tmin);
     bool nonzero = d.x != 0.0f || d.y != 0.0f || d.z != 0.0f;
-    return finite && nonzero && tmin <= tmax;  // NaN tmax fails the comparison
+    return finite && nonzero && tmin < tmax;  // NaN tmax fails the comparison
 }
 
 BBH_HD Ray make_ray(Vec3 o, Vec3 d, float tmin, float tmax) {

@@ -17,6 +17,10 @@ struct RayBatch {
     StridedFloat tmin, tmax;  // data may be null: then the scalar default is used
     float tmin_default = 0.0f, tmax_default = kInf;
     int64_t count = 0;
+    // Optional per-ray active mask (nonzero = trace); null: every ray is active. An inactive
+    // ray is written as a miss and costs no box or triangle test.
+    const uint8_t* active = nullptr;
+    BBH_HD bool is_active(int64_t i) const { return !active || active[i] != 0; }
     BBH_HD Vec3 origin(int64_t i) const { return {ox[i], oy[i], oz[i]}; }
     BBH_HD Vec3 direction(int64_t i) const { return {dx[i], dy[i], dz[i]}; }
     BBH_HD float t_min(int64_t i) const { return tmin.data ? tmin[i] : tmin_default; }
@@ -50,6 +54,10 @@ BBH_HD Hit trace_one(const BBHView& bvh, Vec3 o, Vec3 d, float tmin, float tmax,
 template <Traversal T, bool AnyHit, class Isect, class Counter>
 BBH_HD void trace_batch_item(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t i,
                              Counter& counter) {
+    if (!rays.is_active(i)) {
+        out.t[i] = kInf; out.u[i] = 0.0f; out.v[i] = 0.0f; out.prim[i] = -1;
+        return;
+    }
     const Hit h = trace_one<T, AnyHit, Isect>(bvh, rays.origin(i), rays.direction(i), rays.t_min(i),
                                               rays.t_max(i), counter);
     out.t[i] = h.found() ? h.t : kInf;

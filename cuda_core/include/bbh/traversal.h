@@ -160,11 +160,11 @@ BBH_HD Hit trace_ray(const BBHView& bvh, const Ray& ray, Counter& counter) {
     Hit best;
     best.t = ray.tmax;
     const typename Isect::RayData rd = Isect::prepare(ray);
-    if (T == Traversal::Baseline) detail::traverse_skip<false, AnyHit, Isect>(bvh, ray, rd, best, counter);
-    if (T == Traversal::Cutoff) detail::traverse_skip<true, AnyHit, Isect>(bvh, ray, rd, best, counter);
-    if (T == Traversal::DirHeur) detail::traverse_dirheur<AnyHit, Isect>(bvh, ray, rd, best, counter);
-    if (T == Traversal::Ordered) detail::traverse_ordered<AnyHit, Isect>(bvh, ray, rd, best, counter);
-    if (T == Traversal::Wide) {
+    if constexpr (T == Traversal::Baseline) detail::traverse_skip<false, AnyHit, Isect>(bvh, ray, rd, best, counter);
+    if constexpr (T == Traversal::Cutoff) detail::traverse_skip<true, AnyHit, Isect>(bvh, ray, rd, best, counter);
+    if constexpr (T == Traversal::DirHeur) detail::traverse_dirheur<AnyHit, Isect>(bvh, ray, rd, best, counter);
+    if constexpr (T == Traversal::Ordered) detail::traverse_ordered<AnyHit, Isect>(bvh, ray, rd, best, counter);
+    if constexpr (T == Traversal::Wide) {
         const WideView w{bvh.wide_nodes, bvh.wide_node_count, bvh.wide_blocks};
         detail::traverse_wide<AnyHit, Isect>(w, ray, rd, best, counter);
         return best.found() ? best : Hit{};  // blocks store the caller's triangle index already
