@@ -9,6 +9,8 @@ endif()
 
 option(BBH_CUDA "Compile the CUDA translation unit when nvcc is found" ON)
 option(BBH_SANITIZE "Build with AddressSanitizer and UBSan (for test runs)" OFF)
+option(BBH_SIMD "SIMD traversals (SSE 4-wide; AVX2/AVX-512 8-wide chosen at run time). OFF: the scalar
+  loops the GPU runs, everywhere (a test build)" ON)
 
 find_package(Python 3.9 COMPONENTS Interpreter Development.Module REQUIRED)
 execute_process(
@@ -20,11 +22,27 @@ nanobind_add_module(_core NB_STATIC
   cuda_core/src/bindings.cpp
   cuda_core/src/builder.cpp
   cuda_core/src/cpu_batch.cpp
-  cuda_core/src/wide_builder.cpp)
+  cuda_core/src/wide_builder.cpp
+  cuda_core/src/isa/isa_scalar.cpp)
 target_include_directories(_core PRIVATE cuda_core/include cuda_core/src)
 # No FMA contraction: the SIMD and scalar triangle tests must round alike, and the
 # watertight test relies on exactly antisymmetric edge functions.
 target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra -ffp-contract=off>)
+# One translation unit per instruction set, each with its own flags and its own namespace for
+# the core (cuda_core/src/cpu_isa.h); cpu_batch.cpp picks one at run time from CPUID.
+set_source_files_properties(cuda_core/src/isa/isa_scalar.cpp PROPERTIES
+  COMPILE_DEFINITIONS BBH_NO_SIMD COMPILE_OPTIONS "-fno-tree-vectorize")
+if(NOT BBH_SIMD)
+  target_compile_definitions(_core PRIVATE BBH_NO_SIMD)
+  message(STATUS "mitsuba-bbh: BBH_SIMD=OFF: scalar traversals only")
+elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_sources(_core PRIVATE cuda_core/src/isa/isa_avx2.cpp cuda_core/src/isa/isa_avx512.cpp)
+  set_source_files_properties(cuda_core/src/isa/isa_avx2.cpp PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mpopcnt")
+  set_source_files_properties(cuda_core/src/isa/isa_avx512.cpp PROPERTIES
+    COMPILE_OPTIONS "-mavx2;-mpopcnt;-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq")
+  target_compile_definitions(_core PRIVATE BBH_WITH_AVX)
+endif()
 if(BBH_SANITIZE)
   target_compile_options(_core PRIVATE -fsanitize=address,undefined -fno-omit-frame-pointer)
   target_link_options(_core PRIVATE -fsanitize=address,undefined)

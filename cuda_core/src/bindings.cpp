@@ -10,6 +10,7 @@
 
 #include "builder.h"
 #include "cpu_batch.h"
+#include "cpu_isa.h"
 #include "wide_builder.h"
 
 namespace nb = nanobind;
@@ -32,6 +33,8 @@ struct Tree {
     bbh::BuiltTree tree;
     bbh::WideTree wide;      // built on the first wide traversal: scenes that never ask pay nothing
     bool wide_built = false;
+    bbh::Wide8Tree wide8;    // likewise for the 8-wide traversal
+    bool wide8_built = false;
     double build_seconds = 0.0;
     double wide_build_seconds = 0.0;
     std::string builder;
@@ -44,6 +47,12 @@ struct Tree {
             wide_build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
             wide_built = true;
         }
+        if (traversal == int(bbh::Traversal::Wide8) && !wide8_built) {
+            const auto start = std::chrono::steady_clock::now();
+            wide8 = bbh::collapse_to_wide8(tree);
+            wide_build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+            wide8_built = true;
+        }
         return *this;
     }
     bbh::BBHView view() const {
@@ -52,6 +61,10 @@ struct Tree {
         v.wide_node_count = uint32_t(wide.nodes.size());
         v.wide_blocks = wide.blocks.data();
         v.wide_block_count = uint32_t(wide.blocks.size());
+        v.wide8_nodes = wide8.nodes.data();
+        v.wide8_node_count = uint32_t(wide8.nodes.size());
+        v.wide8_blocks = wide8.blocks.data();
+        v.wide8_block_count = uint32_t(wide8.blocks.size());
         return v;
     }
 
@@ -65,7 +78,8 @@ struct Tree {
     }
     size_t memory_bytes() const {
         return tree.nodes.size() * sizeof(bbh::Node) + tree.verts.size() * sizeof(bbh::Vec3) +
-               tree.prim_ids.size() * sizeof(int32_t) + wide.memory_bytes();
+               tree.prim_ids.size() * sizeof(int32_t) + wide.memory_bytes() +
+               wide8.memory_bytes();
     }
 };
 
@@ -139,6 +153,22 @@ NB_MODULE(_core, m) {
 #else
         false;
 #endif
+
+    m.def("isa", []() { return std::string(bbh::isa_name(bbh::current_isa())); },
+          "the instruction set traces use now (scalar, default, avx2, avx512)");
+    m.def("set_isa",
+          [](const std::string& name) {
+              bbh::Isa isa;
+              if (!bbh::isa_from_name(name.c_str(), isa)) throw nb::value_error(("unknown ISA '" + name + "'").c_str());
+              if (!bbh::set_isa(isa)) throw nb::value_error(("ISA '" + name + "' is not supported here").c_str());
+          },
+          "name"_a, "forces the instruction set of later traces (the BBH_ISA environment variable at import)");
+    m.def("supported_isas", []() {
+        nb::list l;
+        for (int k = 0; k < bbh::kIsaCount; ++k)
+            if (bbh::isa_supported(bbh::Isa(k))) l.append(std::string(bbh::isa_name(bbh::Isa(k))));
+        return l;
+    });
 
     nb::class_<Tree>(m, "Tree")
         .def("__init__",

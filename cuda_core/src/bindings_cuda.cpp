@@ -52,9 +52,11 @@ T* output(DevOut& a, const char* name, int64_t n, int device, std::initializer_l
     return static_cast<T*>(a.data());
 }
 
-// The wide traversal reads the 4-wide layout, uploaded only when the host tree has it.
+// The wide traversals read their layouts, uploaded only when the host tree has them.
 bool complete_for(const bbh::cuda::DeviceTree& tree, int traversal) {
-    return traversal != int(bbh::Traversal::Wide) || tree.view().wide_nodes != nullptr;
+    if (traversal == int(bbh::Traversal::Wide)) return tree.view().wide_nodes != nullptr;
+    if (traversal == int(bbh::Traversal::Wide8)) return tree.view().wide8_nodes != nullptr;
+    return true;
 }
 
 void check(const std::string& error) {

@@ -3,10 +3,101 @@
 #include <algorithm>
 #include <atomic>
 #include <chrono>
+#include <cstdlib>
+#include <cstring>
 #include <thread>
 #include <vector>
 
+#include "cpu_isa.h"
+
 namespace bbh {
+
+// ---- instruction-set dispatch ----------------------------------------------------------
+
+namespace {
+
+struct IsaEntry {
+    const char* name;
+    bbh_isa::TraceRangeFn trace;
+    bbh_isa::ArticleRangeFn article;
+    bbh_isa::TracesFn traces;
+};
+
+const IsaEntry& isa_entry(Isa isa) {
+    static const IsaEntry table[kIsaCount] = {
+        {"scalar", bbh_isa::trace_range_scalar, bbh_isa::article_range_scalar, bbh_isa::traces_scalar},
+        {"default", nullptr, nullptr, nullptr},
+#ifdef BBH_WITH_AVX
+        {"avx2", bbh_isa::trace_range_avx2, bbh_isa::article_range_avx2, bbh_isa::traces_avx2},
+        {"avx512", bbh_isa::trace_range_avx512, bbh_isa::article_range_avx512, bbh_isa::traces_avx512},
+#else
+        {"avx2", nullptr, nullptr, nullptr},
+        {"avx512", nullptr, nullptr, nullptr},
+#endif
+    };
+    return table[int(isa)];
+}
+
+bool cpu_has(Isa isa) {
+#if defined(BBH_WITH_AVX) && (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
+    __builtin_cpu_init();
+    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
+    if (isa == Isa::Avx2) return avx2;
+    if (isa == Isa::Avx512)
+        return avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&
+               __builtin_cpu_supports("avx512bw") && __builtin_cpu_supports("avx512dq");
+#endif
+    return isa == Isa::Scalar || isa == Isa::Default;
+}
+
+std::atomic<int>& isa_state() {
+    static std::atomic<int> state{[] {
+        Isa isa = best_isa();
+        const char* env = std::getenv("BBH_ISA");
+        Isa forced;
+        if (env && *env && isa_from_name(env, forced) && isa_supported(forced)) isa = forced;
+        return int(isa);
+    }()};
+    return state;
+}
+
+}  // namespace
+
+const char* isa_name(Isa isa) { return isa_entry(isa).name; }
+
+bool isa_from_name(const char* name, Isa& isa) {
+    for (int k = 0; k < kIsaCount; ++k)
+        if (std::strcmp(name, isa_entry(Isa(k)).name) == 0) { isa = Isa(k); return true; }
+    return false;
+}
+
+bool isa_supported(Isa isa) {
+    return (isa == Isa::Default || isa_entry(isa).trace != nullptr) && cpu_has(isa);
+}
+
+Isa best_isa() {
+    for (int k = kIsaCount - 1; k > 0; --k)
+        if (isa_supported(Isa(k))) return Isa(k);
+    return Isa::Default;
+}
+
+Isa current_isa() { return Isa(isa_state().load(std::memory_order_relaxed)); }
+
+bool set_isa(Isa isa) {
+    if (!isa_supported(isa)) return false;
+    isa_state().store(int(isa), std::memory_order_relaxed);
+    return true;
+}
+
+namespace {
+// The ISA translation unit that traces this traversal, or null for this TU's own code.
+const IsaEntry* isa_for(Traversal t) {
+    const Isa isa = current_isa();
+    if (isa == Isa::Default) return nullptr;
+    const IsaEntry& e = isa_entry(isa);
+    return e.traces(int(t)) ? &e : nullptr;
+}
+}  // namespace
 
 int resolve_threads(int requested) {
     if (requested > 0) return requested;
@@ -60,6 +151,14 @@ CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch
                         int threads) {
     threads = resolve_threads(threads);
     std::vector<SlotTotals> slots(threads);
+    if (const IsaEntry* isa = isa_for(opt.traversal)) {
+        parallel_blocks(rays.count, threads, [&](int64_t begin, int64_t end, int slot) {
+            uint64_t t[4] = {0, 0, 0, 0};
+            isa->trace(&bvh, &rays, &out, &opt, begin, end, t);
+            slots[slot].t += CounterTotals{t[0], t[1], t[2], t[3]};
+        });
+        return sum(slots);
+    }
     dispatch_options(opt, [&](auto T, auto A, auto R, auto C) {
         using Isect = IntersectorFor<decltype(R)::value>;
         using Counter = CounterFor<decltype(C)::value>;
@@ -85,6 +184,16 @@ ArticleBench bench_article_cpu(const BBHView& bvh, int64_t n, uint64_t seed, Vec
     threads = resolve_threads(threads);
     std::vector<SlotTotals> slots(threads);
     const auto start = std::chrono::steady_clock::now();
+    if (const IsaEntry* isa = isa_for(opt.traversal)) {
+        const float c[3] = {center.x, center.y, center.z};
+        parallel_blocks(n, threads, [&](int64_t begin, int64_t end, int slot) {
+            uint64_t t[4] = {0, 0, 0, 0};
+            isa->article(&bvh, seed, c, radius, &opt, begin, end, t);
+            slots[slot].t += CounterTotals{t[0], t[1], t[2], t[3]};
+        });
+        const auto stop = std::chrono::steady_clock::now();
+        return ArticleBench{sum(slots), std::chrono::duration<double>(stop - start).count()};
+    }
     dispatch_options(opt, [&](auto T, auto A, auto R, auto C) {
         using Isect = IntersectorFor<decltype(R)::value>;
         using Counter = CounterFor<decltype(C)::value>;

@@ -5,6 +5,7 @@
 #include <cstring>
 
 #include "bbh/wide.h"
+#include "bbh/wide8.h"
 #include "cuda_backend.h"
 
 namespace bbh::cuda {
@@ -84,7 +85,7 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
     cudaError_t err = cudaSetDevice(device);
     if (err != cudaSuccess) return error_text("cudaSetDevice failed", err);
     // Every array the view points to, in one allocation at 256-byte aligned offsets; the
-    // wide layout only when the host tree has it (it is built on the first wide trace).
+    // wide layouts only when the host tree has them (each is built on its first trace).
     struct Part {
         const void* src;
         size_t bytes;
@@ -96,6 +97,8 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
         {host.prim_ids, size_t(host.tri_count) * sizeof(int32_t), 0},
         {host.wide_nodes, host.wide_nodes ? size_t(host.wide_node_count) * sizeof(WideNode) : 0, 0},
         {host.wide_blocks, host.wide_blocks ? size_t(host.wide_block_count) * sizeof(TriBlock) : 0, 0},
+        {host.wide8_nodes, host.wide8_nodes ? size_t(host.wide8_node_count) * sizeof(Node8) : 0, 0},
+        {host.wide8_blocks, host.wide8_blocks ? size_t(host.wide8_block_count) * sizeof(TriBlock) : 0, 0},
     };
     size_t total = 0;
     for (Part& p : parts) {
@@ -124,6 +127,8 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
     view_.prim_ids = reinterpret_cast<const int32_t*>(base + parts[2].offset);
     view_.wide_nodes = host.wide_nodes ? reinterpret_cast<const WideNode*>(base + parts[3].offset) : nullptr;
     view_.wide_blocks = host.wide_blocks ? reinterpret_cast<const TriBlock*>(base + parts[4].offset) : nullptr;
+    view_.wide8_nodes = host.wide8_nodes ? reinterpret_cast<const Node8*>(base + parts[5].offset) : nullptr;
+    view_.wide8_blocks = host.wide8_blocks ? reinterpret_cast<const TriBlock*>(base + parts[6].offset) : nullptr;
     return {};
 }
 

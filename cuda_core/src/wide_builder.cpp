@@ -5,9 +5,26 @@
 namespace bbh {
 namespace {
 
+// Empty slots: the 4-wide traversal masks them by child = -1 (lo = hi = +inf); the 8-wide
+// one needs no mask (lo = +inf, hi = -inf misses every ray).
+void clear(WideNode& w) {
+    for (int a = 0; a < 3; ++a)
+        for (int k = 0; k < kWideWidth; ++k) { w.lo[a][k] = kInf; w.hi[a][k] = kInf; }
+    for (int k = 0; k < kWideWidth; ++k) { w.child[k] = -1; w.leaf_tris[k] = 0; }
+}
+void clear(Node8& w) {
+    for (int a = 0; a < 3; ++a)
+        for (int k = 0; k < kWide8Width; ++k) { w.lo[a][k] = kInf; w.hi[a][k] = -kInf; }
+    for (int k = 0; k < kWide8Width; ++k) { w.child[k] = -1; w.leaf_tris[k] = 0; }
+}
+
+template <class Tree, class NodeT, int Width>
 class Collapser {
+    static constexpr int kWideWidth = Width;  // children per node (triangle blocks stay 4-wide)
+    static constexpr int kBlockWidth = bbh::kWideWidth;
+
 public:
-    Collapser(const BuiltTree& tree, WideTree& out) : bin_(tree), out_(out) {}
+    Collapser(const BuiltTree& tree, Tree& out) : bin_(tree), out_(out) {}
 
     // Emits the wide node for the binary node `index` (and its subtree); returns its index.
     // Children are gathered by repeatedly opening the inner child with the largest surface
@@ -46,7 +63,7 @@ public:
             } else {
                 child = emit(kids[k]);
             }
-            WideNode& w = out_.nodes[self];  // re-fetched: emit() may have grown the vector
+            NodeT& w = out_.nodes[self];  // re-fetched: emit() may have grown the vector
             for (int a = 0; a < 3; ++a) { w.lo[a][k] = c.box.lo[a]; w.hi[a][k] = c.box.hi[a]; }
             w.child[k] = child;
             w.leaf_tris[k] = tris;
@@ -55,19 +72,17 @@ public:
     }
 
 private:
-    static WideNode empty_node() {
-        WideNode w;
-        for (int a = 0; a < 3; ++a)
-            for (int k = 0; k < kWideWidth; ++k) { w.lo[a][k] = kInf; w.hi[a][k] = kInf; }
-        for (int k = 0; k < kWideWidth; ++k) { w.child[k] = -1; w.leaf_tris[k] = 0; }
+    static NodeT empty_node() {
+        NodeT w;
+        clear(w);
         return w;
     }
 
     int32_t emit_leaf(const Node& leaf) {
         const int32_t first = int32_t(out_.blocks.size());
-        for (uint32_t base = 0; base < leaf.count; base += kWideWidth) {
+        for (uint32_t base = 0; base < leaf.count; base += kBlockWidth) {
             TriBlock b;
-            for (int k = 0; k < kWideWidth; ++k) {
+            for (int k = 0; k < kBlockWidth; ++k) {
                 const uint32_t t = leaf.first + base + uint32_t(k);
                 const bool used = base + uint32_t(k) < leaf.count;
                 for (int v = 0; v < 3; ++v) {
@@ -82,7 +97,7 @@ private:
     }
 
     const BuiltTree& bin_;
-    WideTree& out_;
+    Tree& out_;
 };
 
 }  // namespace
@@ -92,7 +107,16 @@ WideTree collapse_to_wide(const BuiltTree& tree) {
     if (tree.nodes.empty()) return out;
     out.nodes.reserve(tree.nodes.size() / 2 + 1);
     out.blocks.reserve(tree.leaf_count + tree.prim_ids.size() / kWideWidth + 1);
-    Collapser(tree, out).emit(0);
+    Collapser<WideTree, WideNode, kWideWidth>(tree, out).emit(0);
+    return out;
+}
+
+Wide8Tree collapse_to_wide8(const BuiltTree& tree) {
+    Wide8Tree out;
+    if (tree.nodes.empty()) return out;
+    out.nodes.reserve(tree.nodes.size() / 6 + 1);
+    out.blocks.reserve(tree.leaf_count + tree.prim_ids.size() / kWideWidth + 1);
+    Collapser<Wide8Tree, Node8, kWide8Width>(tree, out).emit(0);
     return out;
 }
 

@@ -2,6 +2,7 @@
 #pragma once
 #include <vector>
 #include "bbh/wide.h"
+#include "bbh/wide8.h"
 #include "builder.h"
 
 namespace bbh {
@@ -13,5 +14,14 @@ struct WideTree {
 };
 
 WideTree collapse_to_wide(const BuiltTree& tree);
+
+// The 8-wide layout (wide8.h) with its own triangle blocks.
+struct Wide8Tree {
+    std::vector<Node8> nodes;
+    std::vector<TriBlock> blocks;
+    size_t memory_bytes() const { return nodes.size() * sizeof(Node8) + blocks.size() * sizeof(TriBlock); }
+};
+
+Wide8Tree collapse_to_wide8(const BuiltTree& tree);
 
 }  // namespace bbh

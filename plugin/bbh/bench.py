@@ -22,7 +22,8 @@ ARTICLE_BOX_TESTS = {
 }
 ARTICLE_TRAVERSALS = ("baseline", "cutoff", "dirheur")
 TRAVERSAL_LABELS = {"baseline": "Baseline", "cutoff": "+Early cutoff", "dirheur": "+Ray dir. heuristic",
-                    "ordered": "Ordered (entry dist.)", "wide": "4-wide, ordered"}
+                    "ordered": "Ordered (entry dist.)", "wide": "4-wide, ordered",
+                    "wide8": "8-wide, ordered"}
 
 
 @dataclass

@@ -9,7 +9,7 @@ import numpy as np
 from . import _core
 from .validation import as_mesh_arrays
 
-TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4}
+TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4, "wide8": 5}
 BUILDERS = ("median", "sah")
 # median 1: the article's baseline counts (bench --table). sah: leaves of up to 8 and a node
 # visit priced at 4 triangle tests, because the wide traversal tests four triangles in one SIMD
@@ -19,7 +19,7 @@ DEFAULT_SAH_TRAVERSAL_COST = 4.0
 # What scenes (the Mitsuba plugin, its CLI and experiments) use unless told otherwise: the
 # fastest configuration measured by `bbh bench --throughput`, not the article's.
 SCENE_BUILDER = "sah"
-SCENE_TRAVERSAL = "wide"
+SCENE_TRAVERSAL = "wide8"
 
 
 @dataclass
@@ -265,3 +265,22 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     else:
         _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads))
     return Hits(t, prim, u, v)
+
+
+def isa() -> str:
+    """The CPU instruction set that traces use now: 'avx512', 'avx2' (8-wide traversal),
+    'default' (the portable build: SSE for the 4-wide one) or 'scalar' (the GPU's plain loops)."""
+    return _core.isa()
+
+
+def supported_isas() -> list[str]:
+    """Instruction sets this binary has and this CPU runs, in rising order."""
+    return list(_core.supported_isas())
+
+
+def set_isa(name: str) -> str:
+    """Forces the instruction set of later traces (the environment variable BBH_ISA does the
+    same at import); returns the previous one. Raises ValueError for one this CPU lacks."""
+    previous = _core.isa()
+    _core.set_isa(str(name))
+    return previous

@@ -34,6 +34,7 @@ void dispatch_options(const TraceOptions& o, F&& f) {
         case Traversal::DirHeur: with_any_hit(TraversalTag<Traversal::DirHeur>{}); break;
         case Traversal::Ordered: with_any_hit(TraversalTag<Traversal::Ordered>{}); break;
         case Traversal::Wide: with_any_hit(TraversalTag<Traversal::Wide>{}); break;
+        case Traversal::Wide8: with_any_hit(TraversalTag<Traversal::Wide8>{}); break;
     }
 }
 

@@ -19,6 +19,7 @@ static_assert(sizeof(Node) == 48, "node layout changed");
 
 // Non-owning view handed to traversals; valid on the host or the device.
 struct WideNode;
+struct Node8;
 struct TriBlock;
 struct BBHView {
     const Node* nodes = nullptr;
@@ -31,6 +32,11 @@ struct BBHView {
     uint32_t wide_node_count = 0;
     const TriBlock* wide_blocks = nullptr;
     uint32_t wide_block_count = 0;
+    // The 8-wide layout (its own triangle blocks), built on demand for the wide8 traversal.
+    const Node8* wide8_nodes = nullptr;
+    uint32_t wide8_node_count = 0;
+    const TriBlock* wide8_blocks = nullptr;
+    uint32_t wide8_block_count = 0;
 };
 
 }  // namespace bbh

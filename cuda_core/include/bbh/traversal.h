@@ -8,6 +8,7 @@
 #include "intersectors.h"
 #include "node.h"
 #include "wide.h"
+#include "wide8.h"
 
 namespace bbh {
 
@@ -17,8 +18,9 @@ enum class Traversal : int {
     DirHeur = 2,   // article: + ray-direction heuristic, stackless with a bit trail
     Ordered = 3,   // nearer child by actual entry distance, small fixed stack
     Wide = 4,      // 4-wide tree, child boxes in the parent, children sorted by entry distance
+    Wide8 = 5,     // 8-wide tree (AVX2/AVX-512 on the CPU where available), otherwise as Wide
 };
-constexpr int kTraversalCount = 5;
+constexpr int kTraversalCount = 6;
 
 namespace detail {
 
@@ -168,6 +170,11 @@ BBH_HD Hit trace_ray(const BBHView& bvh, const Ray& ray, Counter& counter) {
         const WideView w{bvh.wide_nodes, bvh.wide_node_count, bvh.wide_blocks};
         detail::traverse_wide<AnyHit, Isect>(w, ray, rd, best, counter);
         return best.found() ? best : Hit{};  // blocks store the caller's triangle index already
+    }
+    if constexpr (T == Traversal::Wide8) {
+        const Wide8View w{bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks};
+        detail::traverse_wide8<AnyHit, Isect>(w, ray, rd, best, counter);
+        return best.found() ? best : Hit{};
     }
     if (!best.found()) return Hit{};
     best.prim = bvh.prim_ids[best.prim];

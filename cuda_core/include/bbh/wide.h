@@ -6,7 +6,7 @@
 #include "counters.h"
 #include "intersectors.h"
 
-#if !defined(__CUDACC__) && (defined(__SSE2__) || defined(_M_X64))
+#if !defined(BBH_NO_SIMD) && !defined(__CUDACC__) && (defined(__SSE2__) || defined(_M_X64))
 #include <emmintrin.h>
 #define BBH_SSE 1
 #else

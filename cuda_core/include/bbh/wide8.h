@@ -1,0 +1,291 @@
+// The 8-wide BBH: each node holds its eight children's boxes (structure of arrays: one AVX
+// register per box plane), leaves hold triangles in the 4-wide blocks of wide.h, tested two
+// blocks (eight triangles) per AVX step. Built by collapsing the binary tree
+// (src/wide_builder.cpp).
+//
+// One source, three targets: compiled with AVX2 (cpu_isa_avx2.cpp) or AVX-512
+// (cpu_isa_avx512.cpp) it uses those instructions; anywhere else (the default x86-64 build,
+// the scalar test build, the CUDA device) it runs the plain loops below, with the very same
+// operations in the same order, so every target returns bitwise the same hits and counters.
+#pragma once
+#include "wide.h"
+
+#if !defined(BBH_NO_SIMD) && !defined(__CUDACC__) && defined(__AVX2__)
+#include <immintrin.h>
+#define BBH_AVX2 1
+#else
+#define BBH_AVX2 0
+#endif
+
+namespace bbh {
+
+constexpr int kWide8Width = 8;
+// Each level pushes at most seven children; wide depth <= binary depth <= kMaxDepth.
+constexpr int kWide8Stack = (kWide8Width - 1) * int(kMaxDepth) + 1;
+
+struct alignas(64) Node8 {
+    // [axis][child]. An empty slot has lo = +inf and hi = -inf: its near plane is +inf and its
+    // far plane -inf whichever the ray's direction, so it misses every ray (even with tmax = inf)
+    // and needs no mask.
+    float lo[3][kWide8Width];
+    float hi[3][kWide8Width];
+    int32_t child[kWide8Width];       // inner child: Node8 index; leaf: first TriBlock; empty: -1
+    uint32_t leaf_tris[kWide8Width];  // leaf: triangle count; inner or empty: 0
+};
+static_assert(sizeof(Node8) == 256, "8-wide node is four cache lines");
+
+struct Wide8View {
+    const Node8* nodes = nullptr;
+    uint32_t node_count = 0;
+    const TriBlock* blocks = nullptr;
+};
+
+namespace detail {
+
+// Per-ray constants of the 8-wide box test. The near plane of an axis is lo when the ray
+// heads towards +axis and hi otherwise, so (near - o) * inv is min(t0, t1) of the two slab
+// distances exactly (rounding is monotone) and the per-axis min/max disappear.
+struct Box8Ray {
+    int near_off[3], far_off[3];  // float offsets into the node: a * 8 (+ 24 for hi)
+    uint32_t zero_axes;           // robust mode: axes whose direction component is exactly 0
+    float o[3], inv[3], tmin;
+#if BBH_AVX2
+    __m256 vo[3], vinv[3], vtmin;
+#endif
+};
+
+BBH_HD Box8Ray make_box8_ray(const Ray& r) {
+    Box8Ray b;
+    for (int a = 0; a < 3; ++a) {
+        const bool neg = r.inv[a] < 0.0f;
+        b.near_off[a] = a * kWide8Width + (neg ? 3 * kWide8Width : 0);
+        b.far_off[a] = a * kWide8Width + (neg ? 0 : 3 * kWide8Width);
+        b.o[a] = r.o[a];
+        b.inv[a] = r.inv[a];
+    }
+    b.zero_axes = uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2;
+    b.tmin = r.tmin;
+#if BBH_AVX2
+    for (int a = 0; a < 3; ++a) { b.vo[a] = _mm256_set1_ps(b.o[a]); b.vinv[a] = _mm256_set1_ps(b.inv[a]); }
+    b.vtmin = _mm256_set1_ps(r.tmin);
+#endif
+    return b;
+}
+
+// The eight slab tests of a node: entry distances into dist, hit children as a bit mask.
+// Conservative (robust mode) is box.h's conservative test: zero direction components exact,
+// exit distance padded by kSlabPad.
+template <bool Conservative>
+BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float dist[kWide8Width]) {
+    const float* base = &n.lo[0][0];
+#if BBH_AVX2
+    __m256 t0[3], t1[3];
+    for (int a = 0; a < 3; ++a) {
+        t0[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.near_off[a]), r.vo[a]), r.vinv[a]);
+        t1[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.far_off[a]), r.vo[a]), r.vinv[a]);
+    }
+    if constexpr (Conservative) {
+        if (r.zero_axes) {
+            const __m256 inf = _mm256_set1_ps(kInf), ninf = _mm256_set1_ps(-kInf);
+            for (int a = 0; a < 3; ++a) {
+                if (!(r.zero_axes >> a & 1)) continue;
+                const __m256 inside = _mm256_and_ps(_mm256_cmp_ps(r.vo[a], _mm256_load_ps(n.lo[a]), _CMP_GE_OQ),
+                                                    _mm256_cmp_ps(r.vo[a], _mm256_load_ps(n.hi[a]), _CMP_LE_OQ));
+                t0[a] = _mm256_blendv_ps(inf, ninf, inside);
+                t1[a] = _mm256_blendv_ps(ninf, inf, inside);
+            }
+        }
+    }
+    const __m256 tnear = _mm256_max_ps(_mm256_max_ps(t0[0], t0[1]), _mm256_max_ps(t0[2], r.vtmin));
+    __m256 tfar = _mm256_min_ps(_mm256_min_ps(_mm256_min_ps(t1[0], t1[1]), t1[2]), _mm256_set1_ps(limit));
+    if constexpr (Conservative) tfar = _mm256_mul_ps(tfar, _mm256_set1_ps(kSlabPad));
+    _mm256_storeu_ps(dist, tnear);
+    return uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(tnear, tfar, _CMP_LE_OQ)));
+#else
+    uint32_t mask = 0;
+    for (int k = 0; k < kWide8Width; ++k) {
+        float t0[3], t1[3];
+        for (int a = 0; a < 3; ++a) {
+            t0[a] = (base[r.near_off[a] + k] - r.o[a]) * r.inv[a];
+            t1[a] = (base[r.far_off[a] + k] - r.o[a]) * r.inv[a];
+            if (Conservative && (r.zero_axes >> a & 1)) {
+                const bool inside = r.o[a] >= n.lo[a][k] && r.o[a] <= n.hi[a][k];
+                t0[a] = inside ? -kInf : kInf;
+                t1[a] = inside ? kInf : -kInf;
+            }
+        }
+        const float tnear = max_f(max_f(t0[0], t0[1]), max_f(t0[2], r.tmin));
+        float tfar = min_f(min_f(min_f(t1[0], t1[1]), t1[2]), limit);
+        if (Conservative) tfar = tfar * kSlabPad;
+        dist[k] = tnear;
+        mask |= uint32_t(tnear <= tfar) << k;
+    }
+    return mask;
+#endif
+}
+
+#if BBH_AVX2
+// Moller-Trumbore on two 4-wide blocks (eight triangles) in one AVX step: the operations of
+// intersect_block_fast in the same order, so each triangle rounds exactly as there. An any-hit
+// query takes a hit of the first block if it has one, as two intersect_block_fast calls would.
+template <bool AnyHit>
+BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best) {
+    auto ld = [&](int v, int a) { return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])),
+                                                              _mm_load_ps(b1.p[v][a]), 1); };
+    const __m256 p0x = ld(0, 0), p0y = ld(0, 1), p0z = ld(0, 2);
+    const __m256 e1x = _mm256_sub_ps(ld(1, 0), p0x), e1y = _mm256_sub_ps(ld(1, 1), p0y), e1z = _mm256_sub_ps(ld(1, 2), p0z);
+    const __m256 e2x = _mm256_sub_ps(ld(2, 0), p0x), e2y = _mm256_sub_ps(ld(2, 1), p0y), e2z = _mm256_sub_ps(ld(2, 2), p0z);
+    const __m256 dx = _mm256_set1_ps(r.d.x), dy = _mm256_set1_ps(r.d.y), dz = _mm256_set1_ps(r.d.z);
+    const __m256 pvx = _mm256_sub_ps(_mm256_mul_ps(dy, e2z), _mm256_mul_ps(dz, e2y));
+    const __m256 pvy = _mm256_sub_ps(_mm256_mul_ps(dz, e2x), _mm256_mul_ps(dx, e2z));
+    const __m256 pvz = _mm256_sub_ps(_mm256_mul_ps(dx, e2y), _mm256_mul_ps(dy, e2x));
+    const __m256 det = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e1x, pvx), _mm256_mul_ps(e1y, pvy)), _mm256_mul_ps(e1z, pvz));
+    const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
+    const __m256 tvx = _mm256_sub_ps(_mm256_set1_ps(r.o.x), p0x), tvy = _mm256_sub_ps(_mm256_set1_ps(r.o.y), p0y),
+                 tvz = _mm256_sub_ps(_mm256_set1_ps(r.o.z), p0z);
+    const __m256 u = _mm256_mul_ps(
+        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(tvx, pvx), _mm256_mul_ps(tvy, pvy)), _mm256_mul_ps(tvz, pvz)), inv_det);
+    const __m256 qvx = _mm256_sub_ps(_mm256_mul_ps(tvy, e1z), _mm256_mul_ps(tvz, e1y));
+    const __m256 qvy = _mm256_sub_ps(_mm256_mul_ps(tvz, e1x), _mm256_mul_ps(tvx, e1z));
+    const __m256 qvz = _mm256_sub_ps(_mm256_mul_ps(tvx, e1y), _mm256_mul_ps(tvy, e1x));
+    const __m256 v = _mm256_mul_ps(
+        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, qvx), _mm256_mul_ps(dy, qvy)), _mm256_mul_ps(dz, qvz)), inv_det);
+    const __m256 t = _mm256_mul_ps(
+        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e2x, qvx), _mm256_mul_ps(e2y, qvy)), _mm256_mul_ps(e2z, qvz)), inv_det);
+    const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+    __m256 ok = _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ);
+    ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(u, zero, _CMP_GE_OQ), _mm256_cmp_ps(u, one, _CMP_LE_OQ)));
+    ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(v, zero, _CMP_GE_OQ),
+                                         _mm256_cmp_ps(_mm256_add_ps(u, v), one, _CMP_LE_OQ)));
+    ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(t, _mm256_set1_ps(r.tmin), _CMP_GT_OQ),
+                                         _mm256_cmp_ps(t, _mm256_set1_ps(best.t), _CMP_LT_OQ)));
+    uint32_t mask = uint32_t(_mm256_movemask_ps(ok));
+    // padding lanes have prim = -1: the sign bit
+    mask &= ~(uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b0.prim)))) |
+              uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b1.prim)))) << 4);
+    if (!mask) return -1;
+    if (AnyHit && (mask & 0xFu)) mask &= 0xFu;
+    alignas(32) float tt[8], uu[8], vv[8];
+    _mm256_store_ps(tt, t); _mm256_store_ps(uu, u); _mm256_store_ps(vv, v);
+    int found = -1;
+    for (; mask; mask &= mask - 1) {
+        const int k = lowest_bit(mask);
+        if (tt[k] < best.t) {
+            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = k < 4 ? b0.prim[k] : b1.prim[k - 4];
+            found = k;
+        }
+    }
+    return found;
+}
+#endif
+
+template <bool AnyHit, class Isect, class Counter>
+BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tris, const Ray& ray,
+                            const typename Isect::RayData& rd, Hit& best, Counter& counter) {
+    if constexpr (Counter::enabled)
+        for (uint32_t k = 0; k < tris; ++k) counter.record_triangle_test();
+    const uint32_t blocks = (tris + kWideWidth - 1) / kWideWidth;
+    const TriBlock* b = w.blocks + first_block;
+    uint32_t i = 0;
+#if BBH_AVX2
+    if constexpr (!Isect::conservative_boxes) {
+        for (; i + 1 < blocks; i += 2)
+            if (intersect_block_pair_fast<AnyHit>(b[i], b[i + 1], ray, best) >= 0 && AnyHit) return true;
+    }
+#endif
+    for (; i < blocks; ++i) {
+        int found;
+        if constexpr (Isect::conservative_boxes) found = intersect_block_robust(b[i], rd, best);
+        else found = intersect_block_fast(b[i], ray, best);
+        if (AnyHit && found >= 0) return true;
+    }
+    return false;
+}
+
+// Ordered traversal of the 8-wide tree, as traverse_wide: the nearest hit child is entered at
+// once and the others pushed far-first; popped entries farther than the best hit are dropped.
+// One and two hit children (most nodes) take a compare or two; three or more are pushed and
+// the pushed run sorted in place. Any-hit queries skip the ordering.
+struct Wide8Entry {
+    int32_t child;
+    uint32_t tris;
+    float t;
+};
+
+template <bool AnyHit, class Isect, class Counter>
+BBH_HD void traverse_wide8(const Wide8View& w, const Ray& ray, const typename Isect::RayData& rd, Hit& best,
+                           Counter& counter) {
+    if (w.node_count == 0) return;
+    const Box8Ray br = make_box8_ray(ray);
+    Wide8Entry stack[kWide8Stack];
+    int sp = 0;
+    int32_t child = 0;
+    uint32_t tris = 0;
+    for (;;) {
+        if (tris == 0) {
+            const Node8& n = w.nodes[child];
+            alignas(32) float dist[kWide8Width];
+            uint32_t mask = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);
+            if constexpr (Counter::enabled)
+                for (int k = 0; k < kWide8Width; ++k) if (n.child[k] >= 0) counter.record_box_test();
+            if (mask != 0) {
+                const int k0 = lowest_bit(mask);
+                mask &= mask - 1;
+                if (mask == 0) {  // one hit child
+                    child = n.child[k0];
+                    tris = n.leaf_tris[k0];
+                    continue;
+                }
+                if constexpr (AnyHit) {
+                    for (; mask; mask &= mask - 1) {
+                        const int k = lowest_bit(mask);
+                        stack[sp++] = Wide8Entry{n.child[k], n.leaf_tris[k], dist[k]};
+                    }
+                    child = n.child[k0];
+                    tris = n.leaf_tris[k0];
+                    continue;
+                }
+                const int k1 = lowest_bit(mask);
+                mask &= mask - 1;
+                if (mask == 0) {  // two: enter the nearer, push the farther
+                    const bool first = dist[k0] <= dist[k1];
+                    const int near = first ? k0 : k1, far = first ? k1 : k0;
+                    stack[sp++] = Wide8Entry{n.child[far], n.leaf_tris[far], dist[far]};
+                    child = n.child[near];
+                    tris = n.leaf_tris[near];
+                    continue;
+                }
+                // Three or more: push all, sort the pushed run far-first, enter its last (nearest).
+                const int base = sp;
+                stack[sp++] = Wide8Entry{n.child[k0], n.leaf_tris[k0], dist[k0]};
+                stack[sp++] = Wide8Entry{n.child[k1], n.leaf_tris[k1], dist[k1]};
+                for (; mask; mask &= mask - 1) {
+                    const int k = lowest_bit(mask);
+                    stack[sp++] = Wide8Entry{n.child[k], n.leaf_tris[k], dist[k]};
+                }
+                for (int i = base + 1; i < sp; ++i) {
+                    const Wide8Entry e = stack[i];
+                    int j = i;
+                    while (j > base && stack[j - 1].t < e.t) { stack[j] = stack[j - 1]; --j; }
+                    stack[j] = e;
+                }
+                --sp;
+                child = stack[sp].child;
+                tris = stack[sp].tris;
+                continue;
+            }
+        } else if (test_wide8_leaf<AnyHit, Isect>(w, child, tris, ray, rd, best, counter)) {
+            return;
+        }
+        for (;;) {
+            if (sp == 0) return;
+            --sp;
+            if (stack[sp].t <= best.t) break;
+        }
+        child = stack[sp].child;
+        tris = stack[sp].tris;
+    }
+}
+
+}  // namespace detail
+}  // namespace bbh
