@@ -177,6 +177,110 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
     }
     return found;
 }
+
+// The watertight test (triangle.h: intersect_robust) on up to eight triangles at once: b1
+// null tests b0's four only. The float part (shear, edge functions, their error bounds, the
+// decided/undecided split) runs in SIMD with the operations of intersect_robust in the same
+// order. Lanes that the float part cannot decide are handed to intersect_robust itself (its
+// double fallback). The lanes that pass against the incoming best.t are then accepted in lane
+// order against the running best.t, exactly as intersect_block_robust's loop does, so hits
+// are bitwise those of the scalar path. AnyHit stops after the first block with a hit.
+template <bool AnyHit>
+BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, const WatertightRay<float>& w,
+                                       Hit& best) {
+    const TriBlock& hi_block = b1 ? *b1 : b0;
+    auto ld = [&](int v, int a) {
+        return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])), _mm_load_ps(hi_block.p[v][a]), 1);
+    };
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+    const __m256 o[3] = {_mm256_set1_ps(w.o.x), _mm256_set1_ps(w.o.y), _mm256_set1_ps(w.o.z)};
+    __m256 A[3], B[3], C[3];  // vertex - origin, per axis (unpermuted)
+    for (int a = 0; a < 3; ++a) {
+        A[a] = _mm256_sub_ps(ld(0, a), o[a]);
+        B[a] = _mm256_sub_ps(ld(1, a), o[a]);
+        C[a] = _mm256_sub_ps(ld(2, a), o[a]);
+    }
+    const __m256 sx = _mm256_set1_ps(w.sx), sy = _mm256_set1_ps(w.sy), sz = _mm256_set1_ps(w.sz);
+    const int kx = w.kx, ky = w.ky, kz = w.kz;
+    const __m256 ax = _mm256_sub_ps(A[kx], _mm256_mul_ps(sx, A[kz])), ay = _mm256_sub_ps(A[ky], _mm256_mul_ps(sy, A[kz]));
+    const __m256 bx = _mm256_sub_ps(B[kx], _mm256_mul_ps(sx, B[kz])), by = _mm256_sub_ps(B[ky], _mm256_mul_ps(sy, B[kz]));
+    const __m256 cx = _mm256_sub_ps(C[kx], _mm256_mul_ps(sx, C[kz])), cy = _mm256_sub_ps(C[ky], _mm256_mul_ps(sy, C[kz]));
+    const __m256 p0l = _mm256_mul_ps(cx, by), p0r = _mm256_mul_ps(cy, bx);
+    const __m256 p1l = _mm256_mul_ps(ax, cy), p1r = _mm256_mul_ps(ay, cx);
+    const __m256 p2l = _mm256_mul_ps(bx, ay), p2r = _mm256_mul_ps(by, ax);
+    const __m256 e0 = _mm256_sub_ps(p0l, p0r), e1 = _mm256_sub_ps(p1l, p1r), e2 = _mm256_sub_ps(p2l, p2r);
+    const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
+                 kf = _mm256_set1_ps(detail::kEdgeFloor);
+    auto l1 = [&](const __m256* P) { return _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])); };
+    const __m256 ea = _mm256_mul_ps(kc, l1(A)), eb = _mm256_mul_ps(kc, l1(B)), ec = _mm256_mul_ps(kc, l1(C));
+    const __m256 na = _mm256_add_ps(_mm256_add_ps(vabs(ax), vabs(ay)), ea);
+    const __m256 nb = _mm256_add_ps(_mm256_add_ps(vabs(bx), vabs(by)), eb);
+    const __m256 nc = _mm256_add_ps(_mm256_add_ps(vabs(cx), vabs(cy)), ec);
+    auto bound = [&](__m256 pl, __m256 pr, __m256 n1, __m256 e1_, __m256 n2, __m256 e2_) {
+        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
+                                           _mm256_add_ps(_mm256_mul_ps(n1, e1_), _mm256_mul_ps(n2, e2_))), kf);
+    };
+    const __m256 bd0 = bound(p0l, p0r, nb, ec, nc, eb);
+    const __m256 bd1 = bound(p1l, p1r, nc, ea, na, ec);
+    const __m256 bd2 = bound(p2l, p2r, na, eb, nb, ea);
+    const __m256 s0 = _mm256_cmp_ps(vabs(e0), bd0, _CMP_GT_OQ), s1 = _mm256_cmp_ps(vabs(e1), bd1, _CMP_GT_OQ),
+                 s2 = _mm256_cmp_ps(vabs(e2), bd2, _CMP_GT_OQ);
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_GT_OQ)),
+                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_GT_OQ))),
+                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_GT_OQ)));
+    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_LT_OQ)),
+                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_LT_OQ))),
+                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_LT_OQ)));
+    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+    const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(sz, A[kz])), tb = _mm256_mul_ps(e1, _mm256_mul_ps(sz, B[kz])),
+                 tc = _mm256_mul_ps(e2, _mm256_mul_ps(sz, C[kz]));
+    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
+    auto finite = [&](__m256 x) { return _mm256_cmp_ps(_mm256_sub_ps(x, x), zero, _CMP_EQ_OQ); };
+    const __m256 decided = _mm256_and_ps(
+        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite(tscaled))),
+        _mm256_and_ps(finite(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
+                                                 _CMP_GT_OQ)));
+    // Range check against the incoming best.t (a lane that fails it fails any nearer limit).
+    const __m256 tmin_det = _mm256_mul_ps(_mm256_set1_ps(w.tmin), det);
+    const __m256 tmax_det = _mm256_mul_ps(_mm256_set1_ps(best.t), det);
+    const __m256 in_neg = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_GT_OQ));
+    const __m256 in_pos = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_GT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_LT_OQ));
+    const __m256 in_range = _mm256_blendv_ps(in_pos, in_neg, _mm256_cmp_ps(det, zero, _CMP_LT_OQ));
+    uint32_t lanes = ~(uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b0.prim)))) |
+                       uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)hi_block.prim)))) << 4);
+    lanes &= b1 ? 0xFFu : 0xFu;
+    const uint32_t miss = uint32_t(_mm256_movemask_ps(_mm256_and_ps(pos, neg)));
+    const uint32_t dec = uint32_t(_mm256_movemask_ps(decided));
+    const uint32_t dec_hit = dec & uint32_t(_mm256_movemask_ps(in_range));
+    uint32_t todo = lanes & ~miss & (dec_hit | ~dec);
+    if (!todo) return -1;
+    alignas(32) float det_a[8], ts_a[8], e1_a[8], e2_a[8];
+    _mm256_store_ps(det_a, det); _mm256_store_ps(ts_a, tscaled); _mm256_store_ps(e1_a, e1); _mm256_store_ps(e2_a, e2);
+    int found = -1;
+    for (; todo; todo &= todo - 1) {
+        const int k = lowest_bit(todo);
+        if (AnyHit && k >= 4 && found >= 0 && found < 4) return found;  // block 0 hit: its caller stops
+        const TriBlock& blk = k < 4 ? b0 : hi_block;
+        const int j = k & 3;
+        float t, u, v;
+        if (dec >> k & 1) {
+            const float d = det_a[k], ts = ts_a[k], tmax = best.t;
+            if (d < 0 ? !(ts < w.tmin * d && ts > tmax * d) : !(ts > w.tmin * d && ts < tmax * d)) continue;
+            const float inv_det = 1.0f / d;
+            t = ts * inv_det; u = e1_a[k] * inv_det; v = e2_a[k] * inv_det;
+        } else {
+            const Vec3 q0{blk.p[0][0][j], blk.p[0][1][j], blk.p[0][2][j]};
+            const Vec3 q1{blk.p[1][0][j], blk.p[1][1][j], blk.p[1][2][j]};
+            const Vec3 q2{blk.p[2][0][j], blk.p[2][1][j], blk.p[2][2][j]};
+            if (!intersect_robust(w, q0, q1, q2, best.t, t, u, v)) continue;
+        }
+        best.t = t; best.u = u; best.v = v; best.prim = blk.prim[j];
+        found = k;
+    }
+    return found;
+}
 #endif
 
 template <bool AnyHit, class Isect, class Counter>
@@ -191,6 +295,11 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
     if constexpr (!Isect::conservative_boxes) {
         for (; i + 1 < blocks; i += 2)
             if (intersect_block_pair_fast<AnyHit>(b[i], b[i + 1], ray, best) >= 0 && AnyHit) return true;
+    } else {
+        for (; i < blocks; i += 2)
+            if (intersect_block_pair_robust<AnyHit>(b[i], i + 1 < blocks ? &b[i + 1] : nullptr, rd, best) >= 0 &&
+                AnyHit)
+                return true;
     }
 #endif
     for (; i < blocks; ++i) {
