@@ -147,34 +147,50 @@ void add(CounterTotals& t, const Counter& c, bool hit) {
 
 }  // namespace
 
-CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
-                        int threads) {
-    threads = resolve_threads(threads);
-    std::vector<SlotTotals> slots(threads);
-    if (const IsaEntry* isa = isa_for(opt.traversal)) {
-        parallel_blocks(rays.count, threads, [&](int64_t begin, int64_t end, int slot) {
-            uint64_t t[4] = {0, 0, 0, 0};
-            isa->trace(&bvh, &rays, &out, &opt, begin, end, t);
-            slots[slot].t += CounterTotals{t[0], t[1], t[2], t[3]};
-        });
-        return sum(slots);
-    }
+namespace {
+
+// This TU's own traversals (the default build) on rays [begin, end).
+CounterTotals trace_range_default(const BBHView& bvh, const RayBatch& rays, const HitBatch& out,
+                                  const TraceOptions& opt, int64_t begin, int64_t end) {
+    CounterTotals local;
     dispatch_options(opt, [&](auto T, auto A, auto R, auto C) {
         using Isect = IntersectorFor<decltype(R)::value>;
         using Counter = CounterFor<decltype(C)::value>;
-        parallel_blocks(rays.count, threads, [&](int64_t begin, int64_t end, int slot) {
-            CounterTotals local;
-            for (int64_t i = begin; i < end; ++i) {
-                Counter c;
-                trace_batch_item<decltype(T)::value, decltype(A)::value, Isect>(bvh, rays, out, i, c);
-                add(local, c, out.prim[i] >= 0);
-                if constexpr (Counter::enabled) {
-                    if (out.box_tests) out.box_tests[i] = c.box_tests;
-                    if (out.tri_tests) out.tri_tests[i] = c.tri_tests;
-                }
+        for (int64_t i = begin; i < end; ++i) {
+            Counter c;
+            trace_batch_item<decltype(T)::value, decltype(A)::value, Isect>(bvh, rays, out, i, c);
+            add(local, c, out.prim[i] >= 0);
+            if constexpr (Counter::enabled) {
+                if (out.box_tests) out.box_tests[i] = c.box_tests;
+                if (out.tri_tests) out.tri_tests[i] = c.tri_tests;
             }
-            slots[slot].t += local;
-        });
+        }
+    });
+    return local;
+}
+
+CounterTotals trace_range(const IsaEntry* isa, const BBHView& bvh, const RayBatch& rays, const HitBatch& out,
+                          const TraceOptions& opt, int64_t begin, int64_t end) {
+    if (!isa) return trace_range_default(bvh, rays, out, opt, begin, end);
+    uint64_t t[4] = {0, 0, 0, 0};
+    isa->trace(&bvh, &rays, &out, &opt, begin, end, t);
+    return CounterTotals{t[0], t[1], t[2], t[3]};
+}
+
+}  // namespace
+
+CounterTotals trace_serial(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt) {
+    return trace_range(isa_for(opt.traversal), bvh, rays, out, opt, 0, rays.count);
+}
+
+CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
+                        int threads) {
+    threads = resolve_threads(threads);
+    if (threads == 1) return trace_serial(bvh, rays, out, opt);
+    const IsaEntry* isa = isa_for(opt.traversal);
+    std::vector<SlotTotals> slots(threads);
+    parallel_blocks(rays.count, threads, [&](int64_t begin, int64_t end, int slot) {
+        slots[slot].t += trace_range(isa, bvh, rays, out, opt, begin, end);
     });
     return sum(slots);
 }

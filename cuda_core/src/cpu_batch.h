@@ -13,6 +13,12 @@ int resolve_threads(int requested);
 CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
                         int threads);
 
+// Traces the batch in the calling thread (no threads started, nothing allocated), on the
+// ISA current_isa() picks: the entry point for callers that bring their own threads, such as
+// the Mitsuba shape plugin with Embree's packets (up to 16 rays in SoA arrays, strides 1,
+// rays.active as the packet's mask; inactive lanes are written as misses and cost nothing).
+CounterTotals trace_serial(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt);
+
 struct ArticleBench {
     CounterTotals totals;
     double seconds = 0.0;
