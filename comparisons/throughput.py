@@ -25,6 +25,7 @@ class ThroughputRow:
     hit_rate: float
     agreement: float | None = None   # same prim as the reference tracer (Mitsuba when present)
     repeats: list = field(default_factory=list)
+    layout_bytes: int | None = None  # ours: the layout this configuration's traversal reads
 
     @property
     def mrays_per_s(self) -> float:
@@ -34,6 +35,7 @@ class ThroughputRow:
         d = dict(self.__dict__)
         d["mrays_per_s"] = self.mrays_per_s
         d["bytes_per_triangle"] = self.memory_bytes / self.triangles if self.memory_bytes else None
+        d["layout_bytes_per_triangle"] = self.layout_bytes / self.triangles if self.layout_bytes else None
         return d
 
 
@@ -66,7 +68,7 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
     v, f = bbh.named_mesh(mesh)
     o, d = bbh.article_rays(v, rays, seed)
     available = peers_available(include_warp="warp-cpu" in peers)
-    runners = []  # (tracer, config, build_seconds, memory, run(), hits)
+    runners = []  # (tracer, config, build_seconds, memory, run(), hits, layout bytes)
     for name in peers:
         if name not in available:
             continue
@@ -79,7 +81,7 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
         else:
             hits = peer.trace(o, d)
             run = (lambda p: lambda: p.trace(o, d))(peer)
-        runners.append((name, "", peer.build_seconds, None, run, hits))
+        runners.append((name, "", peer.build_seconds, None, run, hits, None))
         if progress is not None:
             progress.update(1)
     trees = {}
@@ -92,7 +94,7 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
         hits = bvh.trace(o, d, traversal=traversal, robust=robust, threads=threads)  # builds lazy layouts
         run = (lambda b, t, r: lambda: b.trace(o, d, traversal=t, robust=r, threads=threads))(bvh, traversal, robust)
         runners.append(("bbh", f"{builder}/{traversal}" + ("/robust" if robust else ""), bvh.build_seconds,
-                        bvh.memory_bytes, run, hits))
+                        bvh.memory_bytes, run, hits, bvh.layout_bytes(traversal)))
         if progress is not None:
             progress.update(1)
     times = [[] for _ in runners]
@@ -103,10 +105,10 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
             times[k].append(time.perf_counter() - start)
     reference = runners[0][5] if runners else None
     rows = []
-    for (tracer, config, build, memory, _, hits), ts in zip(runners, times):
+    for (tracer, config, build, memory, _, hits, layout), ts in zip(runners, times):
         agree = float((hits.prim == reference.prim).mean()) if reference is not None else None
         rows.append(ThroughputRow(mesh, tracer, config, rays, statistics.median(ts), build, memory, len(f),
-                                  float(hits.hit.mean()), agree, ts))
+                                  float(hits.hit.mean()), agree, ts, layout))
     return rows
 
 

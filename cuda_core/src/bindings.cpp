@@ -76,6 +76,13 @@ struct Tree {
         }
         build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }
+    // What one traversal reads: the binary layout, or the 4- or 8-wide one (each built on demand).
+    size_t layout_bytes(int traversal) const {
+        if (traversal == int(bbh::Traversal::Wide)) return wide.memory_bytes();
+        if (traversal == int(bbh::Traversal::Wide8)) return wide8.memory_bytes();
+        return tree.nodes.size() * sizeof(bbh::Node) + tree.verts.size() * sizeof(bbh::Vec3) +
+               tree.prim_ids.size() * sizeof(int32_t);
+    }
     size_t memory_bytes() const {
         return tree.nodes.size() * sizeof(bbh::Node) + tree.verts.size() * sizeof(bbh::Vec3) +
                tree.prim_ids.size() * sizeof(int32_t) + wide.memory_bytes() +
@@ -190,6 +197,7 @@ NB_MODULE(_core, m) {
         .def_prop_ro("depth", [](const Tree& t) { return t.tree.depth; })
         .def_prop_ro("tri_count", [](const Tree& t) { return t.tree.prim_ids.size(); })
         .def_prop_ro("memory_bytes", &Tree::memory_bytes)
+        .def("layout_bytes", &Tree::layout_bytes, "traversal"_a)
         .def_prop_ro("build_seconds", [](const Tree& t) { return t.build_seconds; })
         .def_prop_ro("wide_build_seconds", [](const Tree& t) { return t.wide_build_seconds; })
         .def_prop_ro("wide_node_count", [](const Tree& t) { return t.wide.nodes.size(); })

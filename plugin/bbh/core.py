@@ -176,6 +176,12 @@ class BBH:
     build_seconds = property(lambda self: self._tree.build_seconds)
     tri_count = property(lambda self: len(self.faces))
 
+    def layout_bytes(self, traversal: str) -> int:
+        """Bytes of the layout one traversal reads (binary nodes, vertices and ids; or the 4- or
+        8-wide nodes and triangle blocks, 0 until that traversal has run). memory_bytes is the
+        total of every layout built so far."""
+        return int(self._tree.layout_bytes(traversal_id(traversal)))
+
     def node_table(self) -> dict:
         """The node array as NumPy arrays (a copy), for inspection and tests."""
         return {k: np.asarray(v) for k, v in self._tree.node_table().items()}

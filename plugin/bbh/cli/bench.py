@@ -40,6 +40,8 @@ def register(sub) -> None:
     p.add_argument("--throughput", action="store_true", help="Mrays/s against Mitsuba llvm and embreex")
     p.add_argument("--meshes", default=None, help="comma-separated meshes for --throughput (default: all three)")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats for --throughput (median)")
+    p.add_argument("--traversals", default=None,
+                   help="comma-separated traversals for --throughput (default: all)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)
 
@@ -127,7 +129,11 @@ def run_throughput(args) -> int:
 
     builders = _builders(args)
     # --robust adds a watertight row beside every fast one (its cost, measured side by side)
-    configs = [(b, args.leaf_size, t, r) for b in builders for t in TRAVERSALS
+    traversals = args.traversals.split(",") if args.traversals else list(TRAVERSALS)
+    for t in traversals:
+        if t not in TRAVERSALS:
+            raise ValueError(f"unknown traversal '{t}' (expected one of {', '.join(TRAVERSALS)})")
+    configs = [(b, args.leaf_size, t, r) for b in builders for t in traversals
                for r in ((False, True) if args.robust else (False,))]
     meshes = args.meshes.split(",") if args.meshes else list(ARTICLE_MESHES)
     for m in meshes:
@@ -151,9 +157,11 @@ def run_throughput(args) -> int:
                       f"{ratio:.2f}" if ratio is not None else "1.00" if r.tracer == "mitsuba-llvm" else "-",
                       f"{1e3 * r.build_seconds:.1f}",
                       f"{r.memory_bytes / r.triangles:.1f}" if r.memory_bytes else "-",
+                      f"{r.layout_bytes / r.triangles:.1f}" if r.layout_bytes else "-",
                       f"{100 * r.hit_rate:.2f}", f"{100 * r.agreement:.4f}" if r.agreement is not None else "-"])
-    print(format_table(["mesh", "tracer", "config", "Mrays/s", "x Mitsuba", "build ms", "bytes/tri", "hit %",
-                        "same prim %"], table,
+    print(format_table(["mesh", "tracer", "config", "Mrays/s", "x Mitsuba", "build ms", "bytes/tri",
+                        "layout B/tri", "hit %", "same prim %"], table,
                        f"{args.rays:,} article rays, median of {args.repeats}, threads: "
-                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex)"))
+                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex); bytes/tri: "
+                       f"every layout the tree holds at that row, layout B/tri: what its traversal reads"))
     return 0
