@@ -338,6 +338,20 @@ BBH_HD void traverse_wide8(const Wide8View& w, const Ray& ray, const typename Is
             if constexpr (Counter::enabled)
                 for (int k = 0; k < kWide8Width; ++k) if (n.child[k] >= 0) counter.record_box_test();
             if (mask != 0) {
+#if BBH_AVX2
+                // Incoherent rays miss the caches on most nodes: fetch every hit child's node
+                // (or first triangle blocks) now, so that it arrives while this node is sorted
+                // and, for the pushed ones, long before they are popped.
+                for (uint32_t m = mask; m; m &= m - 1) {
+                    const int k = lowest_bit(m);
+                    const char* p = n.leaf_tris[k] ? reinterpret_cast<const char*>(w.blocks + n.child[k])
+                                                   : reinterpret_cast<const char*>(w.nodes + n.child[k]);
+                    _mm_prefetch(p, _MM_HINT_T0);
+                    _mm_prefetch(p + 64, _MM_HINT_T0);
+                    _mm_prefetch(p + 128, _MM_HINT_T0);
+                    _mm_prefetch(p + 192, _MM_HINT_T0);
+                }
+#endif
                 const int k0 = lowest_bit(mask);
                 mask &= mask - 1;
                 if (mask == 0) {  // one hit child
