@@ -42,6 +42,10 @@ def register(sub) -> None:
     p.add_argument("--repeats", type=int, default=3, help="timing repeats for --throughput (median)")
     p.add_argument("--traversals", default=None,
                    help="comma-separated traversals for --throughput (default: all)")
+    p.add_argument("--scaling", action="store_true",
+                   help="build ms, bytes/tri and Mrays/s of ours (sah, the scene traversal) against Mitsuba llvm "
+                        "over generated icospheres of 1.3k to 328k triangles")
+    p.add_argument("--big", action="store_true", help="with --scaling: up to 5.2M triangles")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)
 
@@ -61,6 +65,8 @@ def run(args) -> int:
         return run_table(args)
     if args.throughput:
         return run_throughput(args)
+    if args.scaling:
+        return run_scaling(args)
     v, f = named_mesh(args.mesh)
     bvh = BBH(v, f, builder=args.builder, leaf_size=args.leaf_size)
     r = run_article_bench(bvh, args.mesh, args.traversal, args.rays, args.seed, threads=args.threads,
@@ -164,4 +170,28 @@ def run_throughput(args) -> int:
                        f"{args.rays:,} article rays, median of {args.repeats}, threads: "
                        f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex); bytes/tri: "
                        f"every layout the tree holds at that row, layout B/tri: what its traversal reads"))
+    return 0
+
+
+def run_scaling(args) -> int:
+    from tqdm import tqdm
+
+    from comparisons.throughput import SCALING_LEVELS, SCALING_LEVELS_BIG, scaling
+
+    levels = SCALING_LEVELS_BIG if args.big else SCALING_LEVELS
+    with tqdm(total=len(levels), desc="scaling", unit="mesh", disable=args.json) as bar:
+        rows = scaling(levels, args.rays, args.repeats, args.threads or None, args.seed, progress=bar)
+    if args.json:
+        emit_json({"rays": args.rays, "repeats": args.repeats, "rows": rows})
+        return 0
+    fmt = lambda x, spec: "-" if x is None else format(x, spec)  # noqa: E731
+    table = [[f"{r['triangles']:,}", fmt(r["build_ms"], ".1f"), fmt(r["mitsuba_build_ms"], ".1f"),
+              fmt(r["bytes_per_triangle"], ".1f"), fmt(r["layout_bytes_per_triangle"], ".1f"),
+              fmt(r["mrays_per_s"], ".2f"), fmt(r["mitsuba_mrays_per_s"], ".2f"), fmt(r["ratio_to_mitsuba"], ".2f")]
+             for r in rows]
+    print(format_table(["triangles", "build ms", "Mitsuba build ms", "bytes/tri", "layout B/tri", "Mrays/s",
+                        "Mitsuba Mrays/s", "x Mitsuba"], table,
+                       f"icospheres, {args.rays:,} article rays, median of {args.repeats}; ours: sah/"
+                       f"{rows[0]['traversal'] if rows else '-'} (build: binary SAH tree, one thread, plus "
+                       f"the collapse to the wide layout), bytes/tri: every layout held"))
     return 0
