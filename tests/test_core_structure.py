@@ -116,3 +116,17 @@ def test_equal_centroids_terminate():
         o = np.tile([[0.1, 0.2, 5.0]], (10, 1)).astype(np.float32)
         d = np.tile([[0, 0, -1.0]], (10, 1)).astype(np.float32)
         assert np.all(bvh.trace(o, d).hit)
+
+
+@pytest.mark.parametrize("builder", bbh.BUILDERS)
+def test_parallel_build_gives_the_sequential_tree(builder, monkeypatch):
+    """The multi-threaded build splices subtrees built on other threads: same arrays as one thread."""
+    v, f = bbh.named_mesh("bunny")
+    tables = []
+    for threads in ("1", "2", "3"):
+        monkeypatch.setenv("BBH_BUILD_THREADS", threads)
+        tables.append(bbh.BBH(v, f, builder=builder).node_table())
+    for other in tables[1:]:
+        assert other.keys() == tables[0].keys()
+        for key in tables[0]:
+            np.testing.assert_array_equal(other[key], tables[0][key], err_msg=key)

@@ -1,7 +1,9 @@
 #include "builder.h"
 
 #include <algorithm>
+#include <cstdlib>
 #include <stdexcept>
+#include <thread>
 
 namespace bbh {
 namespace {
@@ -18,9 +20,14 @@ struct PrimRef {
     int32_t index;
 };
 
+// Subtrees at least this large get their own thread while threads are left.
+constexpr size_t kParallelMin = 4096;
+
 class Builder {
 public:
-    Builder(std::vector<PrimRef>& refs, const BuildParams& p, BuiltTree& out) : refs_(refs), p_(p), out_(out) {}
+    // tasks: how many subtree builds may run at once below this builder (1: sequential).
+    Builder(std::vector<PrimRef>& refs, const BuildParams& p, BuiltTree& out, int tasks = 1)
+        : refs_(refs), p_(p), out_(out), tasks_(tasks) {}
 
     // Builds the subtree over refs_[begin, end) and returns its node index; nodes are
     // appended in pre-order, so the left child is always the next node.
@@ -43,14 +50,46 @@ public:
             ++out_.leaf_count;
             return index;
         }
-        build(begin, mid, depth + 1, index);
-        const int32_t right = build(mid, end, depth + 1, index);
+        int32_t right;
+        if (tasks_ > 1 && mid - begin >= kParallelMin && end - mid >= kParallelMin) {
+            // The two subtrees touch disjoint ranges of refs_: the right one is built on another
+            // thread into its own arrays and appended after the left one with its indices
+            // shifted, which gives exactly the sequential build's pre-order arrays.
+            BuiltTree sub;
+            const int right_tasks = tasks_ / 2;
+            tasks_ -= right_tasks;
+            std::thread worker([&] { Builder(refs_, p_, sub, right_tasks).build(mid, end, depth + 1, -1); });
+            build(begin, mid, depth + 1, index);
+            worker.join();
+            tasks_ += right_tasks;
+            right = splice(sub, index);
+        } else {
+            build(begin, mid, depth + 1, index);
+            right = build(mid, end, depth + 1, index);
+        }
         Node& node = out_.nodes[index];
         node = Node{box, right, parent, int32_t(out_.nodes.size()), 0, 0, axis};
         return index;
     }
 
 private:
+    // Appends a subtree built on its own (root at 0, parent -1) as a child of `parent`.
+    int32_t splice(const BuiltTree& sub, int32_t parent) {
+        const int32_t node_base = int32_t(out_.nodes.size());
+        const uint32_t prim_base = uint32_t(out_.prim_ids.size());
+        for (Node n : sub.nodes) {
+            if (n.right >= 0) n.right += node_base;
+            n.parent = n.parent < 0 ? parent : n.parent + node_base;
+            n.skip += node_base;
+            if (n.is_leaf()) n.first += prim_base;
+            out_.nodes.push_back(n);
+        }
+        out_.prim_ids.insert(out_.prim_ids.end(), sub.prim_ids.begin(), sub.prim_ids.end());
+        out_.depth = std::max(out_.depth, sub.depth);
+        out_.leaf_count += sub.leaf_count;
+        return node_base;
+    }
+
     // Decides whether and where to split; reorders refs_[begin, end) so that [begin, mid)
     // goes left.
     bool choose_split(size_t begin, size_t end, uint32_t depth, const Box& box, size_t& mid, uint32_t& axis) {
@@ -141,7 +180,19 @@ private:
     std::vector<PrimRef>& refs_;
     const BuildParams& p_;
     BuiltTree& out_;
+    int tasks_;
 };
+
+// Threads for one build: BuildParams::threads, else BBH_BUILD_THREADS, else every hardware thread.
+int build_threads(const BuildParams& p) {
+    if (p.threads > 0) return p.threads;
+    if (const char* env = std::getenv("BBH_BUILD_THREADS")) {
+        const int n = std::atoi(env);
+        if (n > 0) return n;
+    }
+    const unsigned hw = std::thread::hardware_concurrency();
+    return hw ? int(hw) : 1;
+}
 
 }  // namespace
 
@@ -166,7 +217,7 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
     if (face_count == 0) return out;  // no nodes: every ray misses
     out.nodes.reserve(2 * face_count);
     out.prim_ids.reserve(face_count);
-    Builder(refs, params, out).build(0, face_count, 0, -1);
+    Builder(refs, params, out, build_threads(params)).build(0, face_count, 0, -1);
     out.verts.resize(3 * face_count);
     for (size_t k = 0; k < face_count; ++k) {
         const int32_t f = out.prim_ids[k];

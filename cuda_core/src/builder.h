@@ -13,6 +13,8 @@ struct BuildParams {
     uint32_t max_depth = kMaxDepth;  // levels; a leaf is forced at the last one
     uint32_t sah_bins = 16;
     float sah_traversal_cost = 4.0f;  // cost of one node visit relative to one triangle test
+    int threads = 0;                  // 0: BBH_BUILD_THREADS or every hardware thread; the tree
+                                      // is the same whatever the count
 };
 
 struct BuiltTree {
