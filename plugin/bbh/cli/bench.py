@@ -192,6 +192,6 @@ def run_scaling(args) -> int:
     print(format_table(["triangles", "build ms", "Mitsuba build ms", "bytes/tri", "layout B/tri", "Mrays/s",
                         "Mitsuba Mrays/s", "x Mitsuba"], table,
                        f"icospheres, {args.rays:,} article rays, median of {args.repeats}; ours: sah/"
-                       f"{rows[0]['traversal'] if rows else '-'} (build: binary SAH tree, one thread, plus "
-                       f"the collapse to the wide layout), bytes/tri: every layout held"))
+                       f"{rows[0]['traversal'] if rows else '-'} (build: binary SAH tree on all threads, "
+                       f"plus the collapse to the wide layout), bytes/tri: every layout held"))
     return 0
