@@ -11,7 +11,8 @@
 
 #include "builder.h"
 #include "cpu_batch.h"
-#include "wide_builder.h"
+#include "cpu_isa.h"
+#include "tree_layouts.h"
 
 namespace nb = nanobind;
 using namespace nb::literals;
@@ -28,32 +29,16 @@ using Mat3i = nb::ndarray<const int32_t, nb::shape<-1, 3>, nb::c_contig, nb::dev
 
 bbh::StridedFloat strided(const FloatIn& a) { return {a.data(), int64_t(a.stride(0))}; }
 
-// A built tree owning its arrays; exposed to Python as _core.Tree.
-struct Tree {
-    bbh::BuiltTree tree;
-    bbh::WideTree wide;      // built on the first wide traversal: scenes that never ask pay nothing
-    bool wide_built = false;
+// A built tree owning its arrays (and its wide layouts, built on demand); exposed to Python as
+// _core.Tree.
+struct Tree : bbh::TreeLayouts {
     double build_seconds = 0.0;
-    double wide_build_seconds = 0.0;
     std::string builder;
 
-    // Called with the GIL held, so two Python threads cannot build it twice.
+    // Called with the GIL held, so two Python threads cannot build a layout twice.
     const Tree& for_traversal(int traversal) {
-        if (traversal == int(bbh::Traversal::Wide) && !wide_built) {
-            const auto start = std::chrono::steady_clock::now();
-            wide = bbh::collapse_to_wide(tree);
-            wide_build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
-            wide_built = true;
-        }
+        prepare(bbh::Traversal(traversal));
         return *this;
-    }
-    bbh::BBHView view() const {
-        bbh::BBHView v = tree.view();
-        v.wide_nodes = wide.nodes.data();
-        v.wide_node_count = uint32_t(wide.nodes.size());
-        v.wide_blocks = wide.blocks.data();
-        v.wide_block_count = uint32_t(wide.blocks.size());
-        return v;
     }
 
     Tree(Mat3f vertices, Mat3i faces, const bbh::BuildParams& p) : builder(bbh::builder_name(p.builder)) {
@@ -64,10 +49,7 @@ struct Tree {
         }
         build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }
-    size_t memory_bytes() const {
-        return tree.nodes.size() * sizeof(bbh::Node) + tree.verts.size() * sizeof(bbh::Vec3) +
-               tree.prim_ids.size() * sizeof(int32_t) + wide.memory_bytes();
-    }
+    size_t layout_bytes(int traversal) const { return TreeLayouts::layout_bytes(bbh::Traversal(traversal)); }
 };
 
 bbh::RayBatch make_batch(FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
@@ -141,6 +123,22 @@ NB_MODULE(_core, m) {
         false;
 #endif
 
+    m.def("isa", []() { return std::string(bbh::isa_name(bbh::current_isa())); },
+          "the instruction set traces use now (scalar, default, avx2, avx512)");
+    m.def("set_isa",
+          [](const std::string& name) {
+              bbh::Isa isa;
+              if (!bbh::isa_from_name(name.c_str(), isa)) throw nb::value_error(("unknown ISA '" + name + "'").c_str());
+              if (!bbh::set_isa(isa)) throw nb::value_error(("ISA '" + name + "' is not supported here").c_str());
+          },
+          "name"_a, "forces the instruction set of later traces (the BBH_ISA environment variable at import)");
+    m.def("supported_isas", []() {
+        nb::list l;
+        for (int k = 0; k < bbh::kIsaCount; ++k)
+            if (bbh::isa_supported(bbh::Isa(k))) l.append(std::string(bbh::isa_name(bbh::Isa(k))));
+        return l;
+    });
+
     nb::class_<Tree>(m, "Tree")
         .def("__init__",
              [](Tree* self, Mat3f vertices, Mat3i faces, std::string builder, uint32_t leaf_size, uint32_t max_depth,
@@ -162,6 +160,7 @@ NB_MODULE(_core, m) {
         .def_prop_ro("depth", [](const Tree& t) { return t.tree.depth; })
         .def_prop_ro("tri_count", [](const Tree& t) { return t.tree.prim_ids.size(); })
         .def_prop_ro("memory_bytes", &Tree::memory_bytes)
+        .def("layout_bytes", &Tree::layout_bytes, "traversal"_a)
         .def_prop_ro("build_seconds", [](const Tree& t) { return t.build_seconds; })
         .def_prop_ro("wide_build_seconds", [](const Tree& t) { return t.wide_build_seconds; })
         .def_prop_ro("wide_node_count", [](const Tree& t) { return t.wide.nodes.size(); })
@@ -195,8 +194,12 @@ NB_MODULE(_core, m) {
              std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
              Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, std::optional<Out1<uint32_t>> box_tests,
              std::optional<Out1<uint32_t>> tri_tests, int traversal, bool any_hit, bool robust, bool counters,
-             int threads) {
+             int threads, std::optional<nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>> active) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
+              if (active) {
+                  if (int64_t(active->shape(0)) != rays.count) throw nb::value_error("active has the wrong length");
+                  rays.active = active->data();
+              }
               bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
               if (box_tests) out.box_tests = checked_out(*box_tests, rays.count, "box_tests");
               if (tri_tests) out.tri_tests = checked_out(*tri_tests, rays.count, "tri_tests");
@@ -209,11 +212,11 @@ NB_MODULE(_core, m) {
               }
               return totals_dict(totals);
           },
-          // Keyword-only after the tree: 21 arguments are too many to pass by position safely.
+          // Keyword-only after the tree: 22 arguments are too many to pass by position safely.
           "tree"_a, nb::kw_only(), "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(),
           "tmax"_a.none(), "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a,
           "box_tests"_a.none(), "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a,
-          "threads"_a);
+          "threads"_a, "active"_a.none() = nb::none());
 
     m.def("bench_article",
           [](Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,

@@ -11,7 +11,7 @@ namespace bbh {
 
 struct MeshAccelParams {
     std::string builder = "sah";    // "median" or "sah"
-    std::string traversal = "wide"; // any name of traversal_from_name()
+    std::string traversal = "wide8"; // any name of traversal_from_name()
     int leaf_size = -1;             // -1: the builder's default
     bool robust = false;            // watertight triangle and conservative box tests
     bool counters = false;          // add up box and triangle tests (CountingMode)

@@ -4,7 +4,7 @@ from __future__ import annotations
 import numpy as np
 
 from . import _core
-from .arrays import on_cuda_device, range_args, ray_components
+from .arrays import is_drjit, on_cuda_device, range_args, ray_components
 from .hits import Hits
 from .names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS, traversal_id
 from .params import check_int_range
@@ -64,27 +64,38 @@ class BBH:
     build_seconds = property(lambda self: self._tree.build_seconds)
     tri_count = property(lambda self: len(self.faces))
 
+    def layout_bytes(self, traversal: str) -> int:
+        """Bytes of the layout one traversal reads (binary nodes, vertices and ids; or the 4- or
+        8-wide nodes and triangle blocks, 0 until that traversal has run). memory_bytes is the
+        total of every layout built so far."""
+        return int(self._tree.layout_bytes(traversal_id(traversal)))
+
     def node_table(self) -> dict:
         """The node array as NumPy arrays (a copy), for inspection and tests."""
         return {k: np.asarray(v) for k, v in self._tree.node_table().items()}
 
     def trace(self, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur",
               counters: bool = False, robust: bool = False, any_hit: bool = False,
-              threads: int | None = None) -> Hits:
+              threads: int | None = None, active=None) -> Hits:
         """Traces rays; origins and directions are (N, 3) arrays or Dr.Jit 3-vectors.
 
         Hits are accepted for tmin < t < tmax (defaults 0 and inf; scalars or per-ray arrays).
         Rays with a NaN/inf component or a zero direction miss. Directions need not be
         normalized: t is in units of the direction's length. With any_hit the first hit
         found in range is returned (shadow rays), not necessarily the closest.
+        active: optional per-ray mask (bool array or Dr.Jit Bool); inactive rays are reported
+        as misses and cost no box or triangle test (as do rays with tmax <= tmin).
         """
         tid = traversal_id(traversal)
         if on_cuda_device(origins) or on_cuda_device(directions):
             from . import cuda
 
+            if active is not None:
+                raise ValueError("active masks are supported on the CPU only; mask CUDA rays with tmax <= tmin")
             return cuda.trace(self, origins, directions, tmin, tmax, traversal=traversal, counters=counters,
                               robust=robust, any_hit=any_hit)
         o, d, n = ray_components(origins, directions)
+        mask = _active_mask(active, n)
         t = np.empty(n, np.float32)
         u = np.empty(n, np.float32)
         v = np.empty(n, np.float32)
@@ -96,12 +107,33 @@ class BBH:
             self._tree, ox=o[0], oy=o[1], oz=o[2], dx=d[0], dy=d[1], dz=d[2], tmin=lo, tmax=hi,
             tmin_default=lo_s, tmax_default=hi_s, t=t, u=u, v=v, prim=prim, box_tests=box, tri_tests=tri,
             traversal=tid, any_hit=bool(any_hit), robust=bool(robust), counters=bool(counters),
-            threads=_threads(threads))
+            threads=_threads(threads), active=mask)
         return Hits(t, prim, u, v, box, tri, totals)
 
     def __repr__(self) -> str:
         return (f"BBH(triangles={self.tri_count}, builder='{self.builder}', nodes={self.node_count}, "
                 f"depth={self.depth}, memory={self.memory_bytes / 1e6:.2f} MB)")
+
+
+def _active_mask(active, n: int):
+    """A contiguous uint8 view of the per-ray active mask (None: all rays active)."""
+    if active is None:
+        return None
+    if is_drjit(active):
+        import drjit as dr
+
+        dr.eval(active)
+        active = np.from_dlpack(active)
+    arr = np.asarray(active)
+    if arr.shape == (1,) and n != 1:
+        arr = np.broadcast_to(arr, (n,))
+    if arr.shape != (n,):
+        raise ValueError(f"active must have shape ({n},), got {arr.shape}")
+    if arr.dtype == np.bool_:
+        arr = arr.view(np.uint8) if arr.flags.c_contiguous else arr.astype(np.uint8)
+    elif arr.dtype != np.uint8:
+        arr = (arr != 0).astype(np.uint8)
+    return np.ascontiguousarray(arr)
 
 
 def _threads(threads) -> int:
@@ -127,3 +159,22 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     else:
         _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads))
     return Hits(t, prim, u, v)
+
+
+def isa() -> str:
+    """The CPU instruction set that traces use now: 'avx512', 'avx2' (8-wide traversal),
+    'default' (the portable build: SSE for the 4-wide one) or 'scalar' (the GPU's plain loops)."""
+    return _core.isa()
+
+
+def supported_isas() -> list[str]:
+    """Instruction sets this binary has and this CPU runs, in rising order."""
+    return list(_core.supported_isas())
+
+
+def set_isa(name: str) -> str:
+    """Forces the instruction set of later traces (the environment variable BBH_ISA does the
+    same at import); returns the previous one. Raises ValueError for one this CPU lacks."""
+    previous = _core.isa()
+    _core.set_isa(str(name))
+    return previous

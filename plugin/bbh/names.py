@@ -6,12 +6,12 @@ Plain data only (no imports of the core or of Mitsuba): the CLI builds its choic
 from __future__ import annotations
 
 # Traversal name -> the core's id (bindings.cpp dispatches on it).
-TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4}
+TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4, "wide8": 5}
 BUILDERS = ("median", "sah")
 # What scenes (the Mitsuba integration, its CLI and experiments) use unless told otherwise: the
 # fastest configuration measured by `bbh bench --throughput`, not the article's.
 SCENE_BUILDER = "sah"
-SCENE_TRAVERSAL = "wide"
+SCENE_TRAVERSAL = "wide8"
 
 # Who traces a bbh_* integrator's rays: the BBH, or Mitsuba's own scene.ray_intersect (Embree).
 ACCELS = ("bbh", "mitsuba")

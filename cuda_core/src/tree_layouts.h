@@ -1,0 +1,27 @@
+// A built binary tree and the wide layouts collapsed from it, each built on the first trace
+// that needs it (scenes that never ask pay nothing). Shared by the Python module's Tree and the
+// Mitsuba shape plugin's MeshAccel.
+#pragma once
+#include "bbh/traversal.h"
+#include "builder.h"
+#include "wide_builder.h"
+
+namespace bbh {
+
+struct TreeLayouts {
+    BuiltTree tree;
+    WideTree wide;
+    bool wide_built = false;
+    Wide8Tree wide8;
+    bool wide8_built = false;
+    double wide_build_seconds = 0.0;  // of the last wide layout built
+
+    // Builds the layout `traversal` reads if it is missing. Not thread-safe: callers serialise.
+    void prepare(Traversal traversal);
+    BBHView view() const;
+    // What one traversal reads: the binary layout, or the 4- or 8-wide one.
+    size_t layout_bytes(Traversal traversal) const;
+    size_t memory_bytes() const;  // every layout built so far
+};
+
+}  // namespace bbh
