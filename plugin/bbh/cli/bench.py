@@ -40,6 +40,8 @@ def register(sub) -> None:
     p.add_argument("--throughput", action="store_true", help="Mrays/s against Mitsuba llvm and embreex")
     p.add_argument("--meshes", default=None, help="comma-separated meshes for --throughput (default: all three)")
     p.add_argument("--repeats", type=int, default=3, help="timing repeats for --throughput (median)")
+    p.add_argument("--warp", action="store_true",
+                   help="with --throughput: add NVIDIA Warp's CPU mesh_query_ray as a peer (needs warp-lang)")
     p.add_argument("--traversals", default=None,
                    help="comma-separated traversals for --throughput (default: all)")
     p.add_argument("--scaling", action="store_true",
@@ -146,10 +148,11 @@ def run_throughput(args) -> int:
         if m not in ARTICLE_MESHES:
             raise ValueError(f"unknown mesh '{m}' (expected one of {', '.join(ARTICLE_MESHES)})")
     rows = []
-    with tqdm(total=len(meshes) * (len(configs) + 2), desc="throughput", unit="run",
+    with tqdm(total=len(meshes) * (len(configs) + 2 + bool(args.warp)), desc="throughput", unit="run",
               disable=args.json) as bar:
         for mesh in meshes:
             rows += throughput(mesh, configs, args.rays, args.repeats, args.threads or None, args.seed,
+                               peers=("mitsuba-llvm", "embreex") + (("warp-cpu",) if args.warp else ()),
                                progress=bar, sah_traversal_cost=args.sah_cost)
     ratios = ratio_to(rows)
     if args.json:
