@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import bbh
-from conftest import mesh_arrays, mesh_rays
+from helpers import mesh_arrays, mesh_rays
 
 
 def _inside_rays(v, n=2000, seed=1):

@@ -11,7 +11,7 @@ import pytest
 
 import bbh
 from bbh.core import isa, set_isa, supported_isas
-from conftest import mesh_arrays, mesh_rays, reference_hits
+from helpers import mesh_arrays, mesh_rays, reference_hits
 from test_core_agreement import assert_same_closest_hits
 
 ISAS = supported_isas()
