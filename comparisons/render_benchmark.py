@@ -5,7 +5,7 @@ Mitsuba's native `path` over Mitsuba's own meshes, in one run, at 256x256 / 64 s
     python -m bbh.comparisons.render_benchmark [--sizes 256x64,32x16] [--repeats 5] [--json]
 
 Routes: Mitsuba's `path` over bbh shapes (the shape plugin: Embree calls the BBH back for every
-mesh), bbh_path with accel=bbh (the project's integrator and tracer, the cuda route) and with
+mesh; and again with the scene's rectangles and cubes left to Embree, --native-builtins), bbh_path with accel=bbh (the project's integrator and tracer, the cuda route) and with
 accel=mitsuba (our integrator, Mitsuba's tracer). Each configuration renders once at 32x32 first
 (kernel compilation and the BBH build's first touch out of the timing), then `repeats` times per
 size (median reported); repeats are interleaved across configurations. Breakdown of a bbh_path
@@ -18,12 +18,15 @@ import argparse
 import statistics
 
 from bbh.data import scene_dir
+from bbh.names import SCENE_TRAVERSAL
 
 SCENE = scene_dir() / "cbox.xml"
-CONFIGS = [("path", "mitsuba", "sah", "wide"),          # Mitsuba native, Mitsuba's meshes
-           ("path", "bbh", "sah", "wide"),              # Mitsuba native over bbh shapes (the plugin)
-           ("bbh_path", "bbh", "sah", "wide"),          # our integrator and tracer (the cuda route)
-           ("bbh_path", "mitsuba", "sah", "wide")]      # our integrator, Mitsuba's tracer
+# (integrator, accel, builder, traversal, native_builtins)
+CONFIGS = [("path", "mitsuba", "sah", SCENE_TRAVERSAL, False),  # Mitsuba native, Mitsuba's meshes
+           ("path", "bbh", "sah", SCENE_TRAVERSAL, False),      # Mitsuba native over bbh shapes (the plugin)
+           ("path", "bbh", "sah", SCENE_TRAVERSAL, True),       # the same, rectangles and cubes left to Embree
+           ("bbh_path", "bbh", "sah", SCENE_TRAVERSAL, False),  # our integrator and tracer (the cuda route)
+           ("bbh_path", "mitsuba", "sah", SCENE_TRAVERSAL, False)]  # our integrator, Mitsuba's tracer
 SIZES = ((256, 64), (32, 16))
 
 
@@ -35,25 +38,26 @@ def run(sizes=SIZES, repeats=1, scene=SCENE, progress=None):
 
     mi.set_log_level(mi.LogLevel.Error)
     rows = []
-    for integ, accel, builder, traversal in CONFIGS:
-        render_file(scene, res=32, spp=4, integrator=integ, accel=accel, builder=builder, traversal=traversal)
+    for integ, accel, builder, traversal, builtins in CONFIGS:
+        render_file(scene, res=32, spp=4, integrator=integ, accel=accel, builder=builder, traversal=traversal,
+                    native_builtins=builtins)
     for res, spp in sizes:
         runs = {c: [] for c in CONFIGS}
         for _ in range(repeats):  # interleaved: machine noise hits every configuration alike
             for c in CONFIGS:
-                integ, accel, builder, traversal = c
+                integ, accel, builder, traversal, builtins = c
                 runs[c].append(render_file(scene, res=res, spp=spp, integrator=integ, accel=accel, builder=builder,
-                                           traversal=traversal))
+                                           traversal=traversal, native_builtins=builtins))
                 if progress:
                     progress.update(1)
         base = statistics.median(r.seconds for r in runs[CONFIGS[0]])
-        for (integ, accel, builder, traversal), rs in runs.items():
+        for (integ, accel, builder, traversal, builtins), rs in runs.items():
             secs = [r.seconds for r in rs]
             mid = rs[secs.index(sorted(secs)[len(secs) // 2])]
             t = mid.timings
             route = "plugin" if t.get("route") == "plugin" else "integrators"
             rows.append({"res": res, "spp": spp, "integrator": integ, "route": route,
-                         "tracer": "bbh" if accel == "bbh" else "mitsuba",
+                         "tracer": ("bbh, built-ins native" if builtins else "bbh") if accel == "bbh" else "mitsuba",
                          "builder": builder if accel == "bbh" else None,
                          "traversal": traversal if accel == "bbh" else None,
                          "seconds": statistics.median(secs), "ratio_to_native_path": statistics.median(secs) / base,

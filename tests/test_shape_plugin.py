@@ -236,3 +236,11 @@ def test_direct_calls_on_the_shape_in_llvm():
     assert np.isfinite(tb).sum() > 500 and np.array_equal(np.isfinite(ta), np.isfinite(tb))
     assert np.allclose(ta[np.isfinite(tb)], tb[np.isfinite(tb)], rtol=1e-5)
     assert np.array_equal(np.array(ours.ray_test(ray)), np.array(scene.ray_test(ray)))
+
+
+def test_native_builtins_leaves_rectangles_and_cubes_to_mitsuba():
+    r = render_file(SCENES_DIR / "cbox.xml", res=16, spp=2, native_builtins=True)
+    native = render_file(SCENES_DIR / "cbox.xml", res=16, spp=2, accel="mitsuba")
+    assert "1 bbh shapes wrapping 1 meshes" in r.parts["mesh BBH"]  # the bunny only
+    assert "cube, rectangle" in r.parts["built-in meshes"]
+    assert _mean_rel(r.image, native.image) <= MEAN_REL_MAX

@@ -63,6 +63,10 @@ def register(sub) -> None:
                    help="integrator instead of the scene's own: a bbh_* one (" + ", ".join(INTEGRATORS) +
                         ") takes the integrator route; any Mitsuba integrator (path, volpath, prb, ...) renders "
                         "over bbh shapes")
+    p.add_argument("--native-builtins", action="store_true",
+                   help="leave Mitsuba's built-in rectangle and cube meshes (2 and 12 triangles) to its own Embree "
+                        "triangles instead of wrapping them in bbh shapes (faster: a callback per tiny shape costs "
+                        "more than the BBH saves)")
     p.set_defaults(func=run)
 
 
@@ -107,7 +111,8 @@ def run(args) -> int:
         bar.set_postfix_str("loading and rendering")
         result = render_file(args.scene, integrator=args.integrator, spp=args.spp, res=args.res,
                              variant=args.variant, accel=args.accel, traversal=args.traversal,
-                             builder=args.builder, robust=args.robust, seed=args.seed, defines=defines)
+                             builder=args.builder, robust=args.robust, seed=args.seed, defines=defines,
+                             native_builtins=args.native_builtins)
         bar.update(1)
         bar.set_postfix_str("writing")
         exr, png = write_outputs(result, out)

@@ -126,7 +126,7 @@ def uses_define(path: Path, name: str) -> bool:
 
 
 def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bbh_shapes=None,
-               for_integrators=True):
+               for_integrators=True, keep_builtin=False):
     """Loads an XML scene (Mitsuba's own errors pass through unchanged). res: film width (height
     keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
     Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
@@ -144,7 +144,8 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     _check_meshes_exist(path, params)
     mi = use_variant(variant, batch=for_integrators)
     _add_search_paths(mi)
-    scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes)
+    scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes,
+                                     keep_builtin=keep_builtin)
     if not scene.sensors():
         raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
     if for_integrators:
@@ -294,11 +295,13 @@ def choose_route(variant: str, own_type: str | None, integrator: str | None) -> 
 
 
 def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel=None,
-                traversal=None, builder=None, robust=None, seed=0, defines=None) -> RenderResult:
+                traversal=None, builder=None, robust=None, seed=0, defines=None,
+                native_builtins=False) -> RenderResult:
     """Renders an XML scene; see the module doc for the two routes and how the integrator is
     chosen. accel, traversal, builder and robust left at None take the scene's own bbh_*
     integrator parameters (if its integrator is a bbh_ one), else the defaults (accel bbh, builder
-    sah, traversal wide, robust off). spp None: the scene's sampler's count."""
+    sah, traversal wide8, robust off). spp None: the scene's sampler's count. native_builtins: on
+    the plugin route, Mitsuba's built-in rectangles and cubes stay its own meshes."""
     from .preflight import check_seed, check_spp
 
     path = Path(path)
@@ -320,7 +323,7 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
     accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
     if choose_route(variant, own_type, integrator) == "plugin":
         return _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
-                                    builder, robust, seed, defines)
+                                    builder, robust, seed, defines, native_builtins)
     return _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
                                     builder, robust, seed, defines)
 
@@ -360,9 +363,10 @@ def _timed_render(mi, scene, integrator, seed, spp, name):
 
 
 def _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
-                         robust, seed, defines) -> RenderResult:
+                         robust, seed, defines, native_builtins=False) -> RenderResult:
     shapes = {"builder": builder, "traversal": traversal, "robust": bool(robust)} if accel == "bbh" else None
-    mi, scene, edits = load_scene(path, variant, defines, res, spp, bbh_shapes=shapes, for_integrators=False)
+    mi, scene, edits = load_scene(path, variant, defines, res, spp, bbh_shapes=shapes, for_integrators=False,
+                                  keep_builtin=native_builtins)
     if (integrator is None or integrator == own_type) and scene.integrator() is not None:
         integ = scene.integrator()
     elif integrator is None:
@@ -388,8 +392,13 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
                              f"({tris} triangles), builder {builder}, traversal {traversal}")
     else:
         parts["mesh BBH"] = "left out: the scene has no meshes"
-    others = sorted(set(edits.native_shapes))
+    from .scene_load import MERGEABLE_PLUGINS
+
+    others = sorted(set(edits.native_shapes) - MERGEABLE_PLUGINS)
+    builtin = sorted(set(edits.native_shapes) & MERGEABLE_PLUGINS)
     parts["analytic shapes"] = (f"traced by Mitsuba ({', '.join(others)})" if others else "left out: none in the scene")
+    if builtin:
+        parts["built-in meshes"] = f"traced by Mitsuba's Embree triangles ({', '.join(builtin)}; --native-builtins)"
     parts["shadow rays"] = ("any-hit BBH traversal (ray_test)" if accel == "bbh" and edits.wrapped
                             else "traced by Mitsuba")
     parts["robust mode"] = ("n/a (Mitsuba's Embree settings apply)" if accel != "bbh" else

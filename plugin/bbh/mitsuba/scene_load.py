@@ -17,7 +17,9 @@ from pathlib import Path
 
 # Mitsuba's shape plugins that instantiate a Mesh.
 MESH_PLUGINS = frozenset({"ply", "obj", "serialized", "rectangle", "cube"})
-# Meshes with the same attribute layout (positions, normals, uv), safe to merge into one.
+# Meshes with the same attribute layout (positions, normals, uv), safe to merge into one; they
+# are also Mitsuba's built-in tiny meshes (2 and 12 triangles), which `keep_builtin` leaves to
+# Embree's own triangles (a callback per tiny shape costs more than it saves).
 MERGEABLE_PLUGINS = frozenset({"rectangle", "cube"})
 # The bbh shape's own parameters (plugin/mitsuba_cpp/bbh_shape.cpp).
 BBH_SHAPE_PARAMS = ("builder", "traversal", "leaf_size", "robust", "counters")
@@ -52,8 +54,9 @@ def _parents(nodes, mi) -> dict:
     return parents
 
 
-def wrap_meshes(mi, state, shape_params: dict) -> SceneEdits:
-    """Rewrites the resolved parser state in place (after transform_all, before instantiate)."""
+def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> SceneEdits:
+    """Rewrites the resolved parser state in place (after transform_all, before instantiate).
+    keep_builtin: rectangles and cubes stay Mitsuba's own meshes."""
     nodes = state.nodes
     parents = _parents(nodes, mi)
     moved_types = (mi.ObjectType.BSDF, mi.ObjectType.Emitter, mi.ObjectType.Medium)
@@ -64,7 +67,7 @@ def wrap_meshes(mi, state, shape_params: dict) -> SceneEdits:
         if node.type != mi.ObjectType.Shape:
             continue
         plugin = node.props.plugin_name()
-        if plugin not in MESH_PLUGINS:
+        if plugin not in MESH_PLUGINS or (keep_builtin and plugin in MERGEABLE_PLUGINS):
             if plugin not in ("shapegroup", "instance", "bbh"):
                 edits.native_shapes.append(plugin)
             continue
@@ -143,9 +146,10 @@ def _override_spp(mi, state, spp) -> int | None:
 
 
 def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=None, spp=None,
-                      bbh_shapes: dict | None = None):
+                      bbh_shapes: dict | None = None, keep_builtin: bool = False):
     """Parses, edits and instantiates an XML scene. bbh_shapes: None keeps Mitsuba's meshes (and
-    Mitsuba's mesh merging); a dict of bbh shape parameters wraps every mesh. Returns
+    Mitsuba's mesh merging); a dict of bbh shape parameters wraps every mesh (but rectangles and
+    cubes with keep_builtin). Returns
     (scene, SceneEdits)."""
     path = Path(path)
     config = mi.parser.ParserConfig(variant)
@@ -157,7 +161,7 @@ def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=N
     edits.spp = _override_spp(mi, state, spp)
     mi.parser.transform_all(config, state)
     if bbh_shapes is not None:
-        wrapped = wrap_meshes(mi, state, bbh_shapes)
+        wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin)
         edits.wrapped, edits.native_shapes = wrapped.wrapped, wrapped.native_shapes
     # instantiate() does not add the scene's folder to the resolver as load_file does.
     previous = mi.file_resolver()
