@@ -244,3 +244,15 @@ def test_native_builtins_leaves_rectangles_and_cubes_to_mitsuba():
     assert "1 bbh shapes wrapping 1 meshes" in r.parts["mesh BBH"]  # the bunny only
     assert "cube, rectangle" in r.parts["built-in meshes"]
     assert _mean_rel(r.image, native.image) <= MEAN_REL_MAX
+
+
+def test_a_wide_shape_keeps_only_the_layout_it_reads():
+    """With a wide traversal the binary tree is dropped after the collapse: the bunny's bbh shape
+    holds at most Embree's ~65 bytes per triangle."""
+    mi.set_variant("llvm_ad_rgb")
+    bunny = str(SCENES_DIR / "meshes" / "bunny.ply")
+    sizes = {}
+    for traversal in ("wide8", "dirheur"):
+        text = str(mi.load_dict({"type": "bbh", "filename": bunny, "traversal": traversal}))
+        sizes[traversal] = int(text.split("memory = ")[1].split(" bytes")[0]) / 69451
+    assert sizes["wide8"] <= 65 and sizes["dirheur"] > 50

@@ -27,6 +27,7 @@ int traversal_from_name(const std::string& name) {
 
 struct MeshAccel::Impl {
     TreeLayouts layouts;
+    size_t node_count = 0;  // of the binary tree, before a wide layout replaced it
     BBHView view;
     TraceOptions options;
     mutable std::atomic<uint64_t> rays{0}, box_tests{0}, tri_tests{0};
@@ -85,6 +86,15 @@ MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t*
     Impl& m = *impl_;
     m.layouts.tree = build_tree(vertices, vertex_count, face_ids.data(), face_count, bp);
     m.layouts.prepare(Traversal(traversal));
+    m.node_count = m.layouts.tree.nodes.size();
+    if (traversal == int(Traversal::Wide) || traversal == int(Traversal::Wide8)) {
+        // The wide layouts hold their own boxes, triangles and ids: the binary arrays are not
+        // read again, and a shape keeps only what its traversal needs.
+        BuiltTree& t = m.layouts.tree;
+        std::vector<Node>().swap(t.nodes);
+        std::vector<Vec3>().swap(t.verts);
+        std::vector<int32_t>().swap(t.prim_ids);
+    }
     m.view = m.layouts.view();
     m.options = TraceOptions{Traversal(traversal), false, params.robust, params.counters};
 }
@@ -105,7 +115,7 @@ void MeshAccel::occluded(const RayPacket& rays, bool* hit) const {
 size_t MeshAccel::memory_bytes() const { return impl_->layouts.memory_bytes(); }
 
 uint32_t MeshAccel::depth() const { return impl_->layouts.tree.depth; }
-size_t MeshAccel::node_count() const { return impl_->layouts.tree.nodes.size(); }
+size_t MeshAccel::node_count() const { return impl_->node_count; }
 
 MeshAccelStats MeshAccel::stats() const {
     return MeshAccelStats{impl_->rays.load(), impl_->box_tests.load(), impl_->tri_tests.load()};
