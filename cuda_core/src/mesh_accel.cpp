@@ -35,14 +35,12 @@ struct MeshAccel::Impl {
     // One packet on the calling thread (Embree's), through the core's single-thread entry point:
     // the fastest instruction set the CPU has, inactive lanes skipped.
     void trace(const RayPacket& r, bool any_hit, const HitBatch& out) const {
-        uint8_t active[RayPacket::kMaxLanes];
-        for (int i = 0; i < r.count; ++i) active[i] = r.active[i] ? 1 : 0;
         RayBatch batch;
         batch.ox = {r.ox, 1}; batch.oy = {r.oy, 1}; batch.oz = {r.oz, 1};
         batch.dx = {r.dx, 1}; batch.dy = {r.dy, 1}; batch.dz = {r.dz, 1};
         batch.tmax = {r.tmax, 1};
         batch.tmin_default = 0.0f;  // Mitsuba's rays start at their origin (spawn_ray offsets it)
-        batch.active = active;
+        batch.active = r.active;
         batch.count = r.count;
         TraceOptions o = options;
         o.any_hit = any_hit;

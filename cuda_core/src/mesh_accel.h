@@ -17,12 +17,13 @@ struct MeshAccelParams {
     bool counters = false;          // add up box and triangle tests (CountingMode)
 };
 
-// Up to kMaxLanes rays of one packet, structure of arrays; inactive lanes are not traced.
+// Up to kMaxLanes rays of one packet, structure of arrays; inactive lanes are not traced and
+// come back as misses.
 struct RayPacket {
     static constexpr int kMaxLanes = 16;
     int count = 0;
     const float *ox, *oy, *oz, *dx, *dy, *dz, *tmax;
-    const bool* active;
+    const uint8_t* active;  // nonzero: trace the lane (RayBatch's mask layout, passed on as it is)
 };
 
 struct PacketHits {

@@ -72,9 +72,7 @@ public:
         int32_t prim[kLanes];
         for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
             bbh::RayPacket packet = lanes.packet(begin);
-            std::fill(t, t + kLanes, dr::Infinity<float>);  // inactive lanes stay misses
-            std::fill(prim, prim + kLanes, -1);
-            m_accel->intersect(packet, bbh::PacketHits{t, u, v, prim});
+            m_accel->intersect(packet, bbh::PacketHits{t, u, v, prim});  // inactive lanes: misses
             lanes.scatter_hits(begin, packet.count, t, prim);
         }
         FloatP t_out = lanes.template result<FloatP>(Lanes<FloatP>::T);
@@ -91,7 +89,6 @@ public:
         bool hit[kLanes];
         for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
             bbh::RayPacket packet = lanes.packet(begin);
-            std::fill(hit, hit + kLanes, false);
             m_accel->occluded(packet, hit);
             for (int i = 0; i < packet.count; ++i)
                 lanes.col[Lanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
@@ -180,7 +177,7 @@ private:
         float fixed[kColumns][Fixed];
         std::vector<float> heap;
         float *col[kColumns];
-        bool active_lane[kLanes];
+        uint8_t active_lane[kLanes];
 
         template <typename Ray3fP> Lanes(const Ray3fP &ray, const dr::mask_t<FloatP> &mask) {
             if constexpr (Jit) {
@@ -218,7 +215,7 @@ private:
             p.ox = col[OX] + begin; p.oy = col[OY] + begin; p.oz = col[OZ] + begin;
             p.dx = col[DX] + begin; p.dy = col[DY] + begin; p.dz = col[DZ] + begin;
             p.tmax = col[TMAX] + begin;
-            for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f;
+            for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f ? 1 : 0;
             p.active = active_lane;
             return p;
         }

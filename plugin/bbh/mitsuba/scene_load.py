@@ -61,7 +61,7 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
     parents = _parents(nodes, mi)
     moved_types = (mi.ObjectType.BSDF, mi.ObjectType.Emitter, mi.ObjectType.Medium)
     edits = SceneEdits()
-    groups = {}  # (parent, bsdf index) -> new node index, for mergeable meshes
+    groups = {}  # (parent, bsdf index) -> (bbh node index, its mesh ids), for mergeable meshes
     for i in range(len(nodes)):
         node = nodes[i]
         if node.type != mi.ObjectType.Shape:
@@ -82,10 +82,10 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
         group_key = (parent, bsdfs[0]) if mergeable else None
         mesh_id = mesh_props.id() or f"{plugin}_{i}"
         if group_key in groups:
-            target = groups[group_key]
+            target, members = groups[group_key]
             nodes[target].props[f"_mesh_{i}"] = mi.Properties.ResolvedReference(i)
             del nodes[parent].props[key]
-            edits.wrapped[[n for n, _ in edits.wrapped].index(nodes[target].props.id())][1].append(mesh_id)
+            members.append(mesh_id)
             continue
         wrapper = mi.parser.SceneNode()
         wrapper.type = mi.ObjectType.Shape
@@ -107,9 +107,10 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
         parent_props = nodes[parent].props
         parent_props[key] = mi.Properties.ResolvedReference(new_index)
         nodes[parent].props = parent_props
+        members = [mesh_id]
         if group_key is not None:
-            groups[group_key] = new_index
-        edits.wrapped.append((mesh_id, [mesh_id]))
+            groups[group_key] = (new_index, members)
+        edits.wrapped.append((mesh_id, members))
     return edits
 
 
