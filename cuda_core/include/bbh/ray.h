@@ -1,5 +1,6 @@
 // Ray with its precomputed safe inverse direction, and the hit record traversals return.
 #pragma once
+#include <cmath>
 #include "vec3.h"
 
 namespace bbh {
@@ -18,6 +19,13 @@ struct Hit {
     BBH_HD bool found() const { return prim >= 0; }
 };
 
+// Whether a hit at (t, prim) replaces best when ties go to the lower triangle index, as in the
+// brute-force reference (input order, strict <): the 8-wide traversals use it so that their
+// closest hit does not depend on the order in which they reach the leaves.
+BBH_HD bool nearer_by_prim(float t, int32_t prim, const Hit& best) {
+    return t < best.t || (t == best.t && prim < best.prim);
+}
+
 // 1/x, but a zero (or -0) or subnormal component becomes +-1/FLT_MIN: finite, so a slab test
 // never evaluates 0 * inf = NaN when the origin lies on a slab plane; the sign of -0 is kept.
 // The threshold is the smallest normal float, not larger: rays are scaled into the tree's
@@ -25,7 +33,7 @@ struct Hit {
 // replace small but genuine components there.
 BBH_HD float safe_inverse(float x) {
     const float tiny = 1.17549435e-38f;
-    if (x > -tiny && x < tiny) x = (x < 0.0f || (x == 0.0f && 1.0f / x < 0.0f)) ? -tiny : tiny;
+    x = fabsf(x) < tiny ? copysignf(tiny, x) : x;  // a select, not a branch: rays are random
     return 1.0f / x;
 }
 

@@ -103,7 +103,9 @@ BBH_HD uint32_t box_entry4(const WideNode& n, const Ray& r, float limit, float d
 // Moller-Trumbore on four lanes at once, with the same operations in the same order as
 // intersect_moller_trumbore (no FMA contraction: the build passes -ffp-contract=off), so a
 // triangle gives bitwise the same t, u, v whichever layout traced it. Returns the lanes that
-// hit in (tmin, best.t); the nearest of them is taken into best.
+// hit in (tmin, best.t); the nearest of them is taken into best. TieByPrim: a hit at exactly
+// best.t replaces it when its triangle index is lower (nearer_by_prim).
+template <bool TieByPrim = false>
 BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
     float tt[kWideWidth], uu[kWideWidth], vv[kWideWidth];
     uint32_t mask;
@@ -136,7 +138,9 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
     __m128 ok = _mm_cmpneq_ps(det, zero);
     ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmple_ps(u, one)));
     ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpge_ps(v, zero), _mm_cmple_ps(_mm_add_ps(u, v), one)));
-    ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpgt_ps(t, _mm_set1_ps(r.tmin)), _mm_cmplt_ps(t, _mm_set1_ps(best.t))));
+    ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpgt_ps(t, _mm_set1_ps(r.tmin)),
+                                             TieByPrim ? _mm_cmple_ps(t, _mm_set1_ps(best.t))
+                                                       : _mm_cmplt_ps(t, _mm_set1_ps(best.t))));
     // padding lanes have prim = -1: the sign bit of the integer lane
     ok = _mm_andnot_ps(_mm_castsi128_ps(_mm_srai_epi32(_mm_load_si128((const __m128i*)b.prim), 31)), ok);
     mask = uint32_t(_mm_movemask_ps(ok));
@@ -158,7 +162,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
         const float t = dot(e2, qv) * inv_det;
         // bitwise &, not &&: one predictable branch instead of six unpredictable ones
         const bool ok = (det != 0.0f) & (u >= 0.0f) & (u <= 1.0f) & (v >= 0.0f) & (u + v <= 1.0f) &
-                        (t > r.tmin) & (t < best.t) & (b.prim[k] >= 0);
+                        (t > r.tmin) & (TieByPrim ? t <= best.t : t < best.t) & (b.prim[k] >= 0);
         mask |= uint32_t(ok) << k;
         tt[k] = t; uu[k] = u; vv[k] = v;
     }
@@ -167,7 +171,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
     int found = -1;
     for (; mask; mask &= mask - 1) {
         const int k = lowest_bit(mask);
-        if (tt[k] < best.t) {
+        if (TieByPrim ? nearer_by_prim(tt[k], b.prim[k], best) : tt[k] < best.t) {
             best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = b.prim[k];
             found = k;
         }

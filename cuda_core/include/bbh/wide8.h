@@ -34,11 +34,21 @@ struct alignas(64) Node8 {
 };
 static_assert(sizeof(Node8) == 256, "8-wide node is four cache lines");
 
+// Trees of more nodes than this (~128 KB of nodes, several times that in triangles) outgrow
+// the L1 and L2 caches under incoherent rays: their traversal prefetches each entered child.
+// Smaller ones stay cached, and the prefetches would only cost instructions.
+constexpr uint32_t kWide8PrefetchNodes = 512;
+
 struct Wide8View {
     const Node8* nodes = nullptr;
     uint32_t node_count = 0;
     const TriBlock* blocks = nullptr;
+    bool prefetch = false;
 };
+
+BBH_HD Wide8View make_wide8_view(const Node8* nodes, uint32_t node_count, const TriBlock* blocks) {
+    return Wide8View{nodes, node_count, blocks, node_count > kWide8PrefetchNodes};
+}
 
 namespace detail {
 
@@ -126,8 +136,9 @@ BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float 
 
 #if BBH_AVX2
 // Moller-Trumbore on two 4-wide blocks (eight triangles) in one AVX step: the operations of
-// intersect_block_fast in the same order, so each triangle rounds exactly as there. An any-hit
-// query takes a hit of the first block if it has one, as two intersect_block_fast calls would.
+// intersect_block_fast in the same order, so each triangle rounds exactly as there; ties go to
+// the lower triangle index (nearer_by_prim). An any-hit query takes a hit of the first block if
+// it has one, as two intersect_block_fast calls would.
 template <bool AnyHit>
 BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best) {
     auto ld = [&](int v, int a) { return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])),
@@ -158,7 +169,7 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
     ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(v, zero, _CMP_GE_OQ),
                                          _mm256_cmp_ps(_mm256_add_ps(u, v), one, _CMP_LE_OQ)));
     ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(t, _mm256_set1_ps(r.tmin), _CMP_GT_OQ),
-                                         _mm256_cmp_ps(t, _mm256_set1_ps(best.t), _CMP_LT_OQ)));
+                                         _mm256_cmp_ps(t, _mm256_set1_ps(best.t), _CMP_LE_OQ)));
     uint32_t mask = uint32_t(_mm256_movemask_ps(ok));
     // padding lanes have prim = -1: the sign bit
     mask &= ~(uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b0.prim)))) |
@@ -170,8 +181,9 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
     int found = -1;
     for (; mask; mask &= mask - 1) {
         const int k = lowest_bit(mask);
-        if (tt[k] < best.t) {
-            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = k < 4 ? b0.prim[k] : b1.prim[k - 4];
+        const int32_t prim = k < 4 ? b0.prim[k] : b1.prim[k - 4];
+        if (nearer_by_prim(tt[k], prim, best)) {
+            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = prim;
             found = k;
         }
     }
@@ -305,7 +317,7 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
     for (; i < blocks; ++i) {
         int found;
         if constexpr (Isect::conservative_boxes) found = intersect_block_robust(b[i], rd, best);
-        else found = intersect_block_fast(b[i], ray, best);
+        else found = intersect_block_fast<true>(b[i], ray, best);
         if (AnyHit && found >= 0) return true;
     }
     return false;
@@ -315,6 +327,12 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
 // once and the others pushed far-first; popped entries farther than the best hit are dropped.
 // One and two hit children (most nodes) take a compare or two; three or more are pushed and
 // the pushed run sorted in place. Any-hit queries skip the ordering.
+//
+// The traversal is a resumable walk: step() visits one node or one leaf. traverse_wide8 runs
+// one walk to its end; trace_wide8_interleaved (wide8_stream.h) keeps several rays' walks in
+// flight and steps them in turn, so that the out-of-order core overlaps one ray's dependent
+// chain of loads, slab tests and triangle tests with another's. Both run the same steps on
+// the same state: hits and counters do not depend on the interleaving.
 struct Wide8Entry {
     int32_t child;
     uint32_t tris;
@@ -322,91 +340,127 @@ struct Wide8Entry {
 };
 
 template <bool AnyHit, class Isect, class Counter>
-BBH_HD void traverse_wide8(const Wide8View& w, const Ray& ray, const typename Isect::RayData& rd, Hit& best,
-                           Counter& counter) {
-    if (w.node_count == 0) return;
-    const Box8Ray br = make_box8_ray(ray);
+struct Wide8Walk {
+    Box8Ray br;
+    Ray ray;
+    typename Isect::RayData rd;
+    Hit best;
+    Counter counter;
+    int32_t child;
+    uint32_t tris;
+    int sp;
     Wide8Entry stack[kWide8Stack];
-    int sp = 0;
-    int32_t child = 0;
-    uint32_t tris = 0;
-    for (;;) {
+
+    // Starts at the root; best.t is the ray's tmax. False when there is nothing to walk.
+    BBH_HD bool start(const Wide8View& w, const Ray& r, const typename Isect::RayData& data) {
+        ray = r;
+        rd = data;
+        best = Hit{};
+        best.t = r.tmax;
+        counter = Counter{};
+        br = make_box8_ray(r);
+        child = 0;
+        tris = 0;
+        sp = 0;
+        return w.node_count != 0;
+    }
+
+    // Visits the current node or leaf and moves to the next entry; false when the walk is over.
+    BBH_HD bool step(const Wide8View& w) {
         if (tris == 0) {
-            const Node8& n = w.nodes[child];
-            alignas(32) float dist[kWide8Width];
-            uint32_t mask = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);
-            if constexpr (Counter::enabled)
-                for (int k = 0; k < kWide8Width; ++k) if (n.child[k] >= 0) counter.record_box_test();
-            if (mask != 0) {
-#if BBH_AVX2
-                // Incoherent rays miss the caches on most nodes: fetch every hit child's node
-                // (or first triangle blocks) now, so that it arrives while this node is sorted
-                // and, for the pushed ones, long before they are popped.
-                for (uint32_t m = mask; m; m &= m - 1) {
-                    const int k = lowest_bit(m);
-                    const char* p = n.leaf_tris[k] ? reinterpret_cast<const char*>(w.blocks + n.child[k])
-                                                   : reinterpret_cast<const char*>(w.nodes + n.child[k]);
-                    _mm_prefetch(p, _MM_HINT_T0);
-                    _mm_prefetch(p + 64, _MM_HINT_T0);
-                    _mm_prefetch(p + 128, _MM_HINT_T0);
-                    _mm_prefetch(p + 192, _MM_HINT_T0);
-                }
-#endif
-                const int k0 = lowest_bit(mask);
-                mask &= mask - 1;
-                if (mask == 0) {  // one hit child
-                    child = n.child[k0];
-                    tris = n.leaf_tris[k0];
-                    continue;
-                }
-                if constexpr (AnyHit) {
-                    for (; mask; mask &= mask - 1) {
-                        const int k = lowest_bit(mask);
-                        stack[sp++] = Wide8Entry{n.child[k], n.leaf_tris[k], dist[k]};
-                    }
-                    child = n.child[k0];
-                    tris = n.leaf_tris[k0];
-                    continue;
-                }
-                const int k1 = lowest_bit(mask);
-                mask &= mask - 1;
-                if (mask == 0) {  // two: enter the nearer, push the farther
-                    const bool first = dist[k0] <= dist[k1];
-                    const int near = first ? k0 : k1, far = first ? k1 : k0;
-                    stack[sp++] = Wide8Entry{n.child[far], n.leaf_tris[far], dist[far]};
-                    child = n.child[near];
-                    tris = n.leaf_tris[near];
-                    continue;
-                }
-                // Three or more: push all, sort the pushed run far-first, enter its last (nearest).
-                const int base = sp;
-                stack[sp++] = Wide8Entry{n.child[k0], n.leaf_tris[k0], dist[k0]};
-                stack[sp++] = Wide8Entry{n.child[k1], n.leaf_tris[k1], dist[k1]};
-                for (; mask; mask &= mask - 1) {
-                    const int k = lowest_bit(mask);
-                    stack[sp++] = Wide8Entry{n.child[k], n.leaf_tris[k], dist[k]};
-                }
-                for (int i = base + 1; i < sp; ++i) {
-                    const Wide8Entry e = stack[i];
-                    int j = i;
-                    while (j > base && stack[j - 1].t < e.t) { stack[j] = stack[j - 1]; --j; }
-                    stack[j] = e;
-                }
-                --sp;
-                child = stack[sp].child;
-                tris = stack[sp].tris;
-                continue;
-            }
+            if (enter_node(w)) return true;
         } else if (test_wide8_leaf<AnyHit, Isect>(w, child, tris, ray, rd, best, counter)) {
-            return;
+            return false;  // any-hit: done
         }
         for (;;) {
-            if (sp == 0) return;
+            if (sp == 0) return false;
             --sp;
             if (stack[sp].t <= best.t) break;
         }
         child = stack[sp].child;
         tris = stack[sp].tris;
+        return true;
+    }
+
+private:
+    // Slab-tests node `child`'s children; true when one of them is the next entry.
+    BBH_HD bool enter_node(const Wide8View& w) {
+        const Node8& n = w.nodes[child];
+        alignas(32) float dist[kWide8Width];
+        uint32_t mask = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);
+        if constexpr (Counter::enabled)
+            for (int k = 0; k < kWide8Width; ++k) if (n.child[k] >= 0) counter.record_box_test();
+        if (mask == 0) return false;
+#if BBH_AVX2
+        // Incoherent rays miss the caches on most nodes: fetch every hit child's node (or
+        // first triangle blocks) now, so that it arrives while this node is sorted and, for
+        // the pushed ones, long before they are popped.
+        for (uint32_t m = w.prefetch ? mask : 0u; m; m &= m - 1) {
+            const int k = lowest_bit(m);
+            const char* p = n.leaf_tris[k] ? reinterpret_cast<const char*>(w.blocks + n.child[k])
+                                           : reinterpret_cast<const char*>(w.nodes + n.child[k]);
+            _mm_prefetch(p, _MM_HINT_T0);
+            _mm_prefetch(p + 64, _MM_HINT_T0);
+            _mm_prefetch(p + 128, _MM_HINT_T0);
+            _mm_prefetch(p + 192, _MM_HINT_T0);
+        }
+#endif
+        const int k0 = lowest_bit(mask);
+        mask &= mask - 1;
+        if (mask == 0) {  // one hit child
+            go(n, k0);
+            return true;
+        }
+        if constexpr (AnyHit) {
+            for (; mask; mask &= mask - 1) push(n, lowest_bit(mask), dist);
+            go(n, k0);
+            return true;
+        }
+        const int k1 = lowest_bit(mask);
+        mask &= mask - 1;
+        if (mask == 0) {  // two: enter the nearer, push the farther
+            const bool first = dist[k0] <= dist[k1];
+            push(n, first ? k1 : k0, dist);
+            go(n, first ? k0 : k1);
+            return true;
+        }
+        // Three or more: push all, sort the pushed run far-first, enter its last (nearest).
+        const int base = sp;
+        push(n, k0, dist);
+        push(n, k1, dist);
+        for (; mask; mask &= mask - 1) push(n, lowest_bit(mask), dist);
+        for (int i = base + 1; i < sp; ++i) {
+            const Wide8Entry e = stack[i];
+            int j = i;
+            while (j > base && stack[j - 1].t < e.t) { stack[j] = stack[j - 1]; --j; }
+            stack[j] = e;
+        }
+        --sp;
+        child = stack[sp].child;
+        tris = stack[sp].tris;
+        return true;
+    }
+
+    BBH_HD void go(const Node8& n, int k) {
+        child = n.child[k];
+        tris = n.leaf_tris[k];
+    }
+    BBH_HD void push(const Node8& n, int k, const float* dist) {
+        stack[sp++] = Wide8Entry{n.child[k], n.leaf_tris[k], dist[k]};
+    }
+
+};
+
+template <bool AnyHit, class Isect, class Counter>
+BBH_HD void traverse_wide8(const Wide8View& w, const Ray& ray, const typename Isect::RayData& rd, Hit& best,
+                           Counter& counter) {
+    Wide8Walk<AnyHit, Isect, Counter> walk;
+    if (walk.start(w, ray, rd)) {
+        walk.best = best;
+        walk.counter = counter;
+        while (walk.step(w)) {}
+        best = walk.best;
+        counter = walk.counter;
     }
 }
 

@@ -18,6 +18,7 @@
 #include "bbh/article_rays.h"
 #include "bbh/dispatch.h"
 #include "bbh/ray_batch.h"
+#include "bbh/wide8_batch.h"
 
 namespace bbh {
 namespace {
@@ -42,6 +43,15 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
             using Isect = IntersectorFor<decltype(R)::value>;
             using Counter = CounterFor<decltype(C)::value>;
             CounterTotals local;
+#if BBH_AVX2
+            // Production closest-hit queries: coherent groups of rays as packets (wide8_batch.h).
+            if constexpr (decltype(T)::value == Traversal::Wide8 && !decltype(A)::value && !decltype(R)::value &&
+                          !decltype(C)::value) {
+                trace_wide8_batch(bvh, rays, out, begin, end, local);
+                to_array(local, totals);
+                return;
+            }
+#endif
             for (int64_t i = begin; i < end; ++i) {
                 Counter c;
                 trace_batch_item<decltype(T)::value, decltype(A)::value, Isect>(bvh, rays, out, i, c);

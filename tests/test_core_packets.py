@@ -1,0 +1,104 @@
+"""The 8-wide traversal's packet path (wide8_packet.h: coherent groups of eight rays, and every
+group on a tree of a few nodes) returns bitwise the hits of the one-ray path, which the
+counting mode and the scalar ISA always take."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import bbh
+from bbh.core import isa, set_isa, supported_isas
+from helpers import MESHES, mesh_arrays, mesh_rays
+from test_core_agreement import assert_same_closest_hits
+
+
+def camera_rays(v: np.ndarray, width: int = 160, height: int = 120, seed: int = 5):
+    """A pinhole camera's rays toward the mesh, row by row: neighbours share a direction
+    octant, so groups of eight take the packet path. Some rows are jittered so that packets
+    also straddle octants and part ways."""
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    c, e = 0.5 * (lo + hi), float((hi - lo).max())
+    x, y = np.meshgrid((np.arange(width) + 0.5) / width - 0.5, (np.arange(height) + 0.5) / height - 0.5)
+    d = np.stack([x.ravel(), y.ravel(), np.full(x.size, -1.5)], axis=1)
+    rng = np.random.default_rng(seed)
+    d[::7] += rng.normal(scale=0.3, size=d[::7].shape)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.broadcast_to(c + np.array([0.0, 0.0, 2.0 * e]), d.shape)
+    return np.ascontiguousarray(o, np.float32), d.astype(np.float32)
+
+
+def assert_bitwise(a: bbh.Hits, b: bbh.Hits, label: str) -> None:
+    for field in ("prim", "t", "u", "v"):
+        np.testing.assert_array_equal(getattr(a, field), getattr(b, field), err_msg=f"{label}: {field}")
+
+
+@pytest.fixture
+def restore_isa():
+    before = isa()
+    yield
+    set_isa(before)
+
+
+@pytest.mark.parametrize("mesh", MESHES)
+def test_packets_match_the_one_ray_path(mesh, restore_isa):
+    v, f = mesh_arrays(mesh)
+    o, d = camera_rays(v)
+    bvh = bbh.BBH(v, f, builder="sah")
+    one_ray = bvh.trace(o, d, traversal="wide8", counters=True)  # counting mode: never packets
+    assert one_ray.hit.mean() > 0.2, "the camera must see the mesh"
+    for name in supported_isas():
+        set_isa(name)
+        assert_bitwise(bvh.trace(o, d, traversal="wide8"), one_ray, f"{mesh}/{name}")
+
+
+@pytest.mark.parametrize("mesh", MESHES)
+def test_packets_agree_with_brute_force(mesh):
+    v, f = mesh_arrays(mesh)
+    o, d = camera_rays(v)
+    hits = bbh.BBH(v, f, builder="sah").trace(o, d, traversal="wide8")
+    assert_same_closest_hits(hits, bbh.brute_force(v, f, o, d), mesh)
+
+
+def test_small_trees_take_packets_for_any_rays(restore_isa):
+    """The icosahedron's tree is one node: the article's incoherent rays go as packets too."""
+    v, f = mesh_arrays("ico")
+    o, d = mesh_rays("ico")
+    bvh = bbh.BBH(v, f, builder="sah")
+    one_ray = bvh.trace(o, d, traversal="wide8", counters=True)
+    for name in supported_isas():
+        set_isa(name)
+        assert_bitwise(bvh.trace(o, d, traversal="wide8"), one_ray, name)
+
+
+@pytest.mark.parametrize("mesh", ["suzanne", "ico"])
+def test_inactive_and_invalid_lanes_inside_packets(mesh):
+    v, f = mesh_arrays(mesh)
+    o, d = camera_rays(v)
+    n = len(o)
+    lane = np.arange(n)
+    active = (lane % 8 != 3) & (lane % 13 != 0)
+    d = d.copy()
+    d[lane % 11 == 5] = np.nan  # invalid rays inside otherwise coherent packets
+    tmax = np.where(lane % 17 == 2, np.float32(0.5), np.float32(np.inf)).astype(np.float32)
+    bvh = bbh.BBH(v, f, builder="sah")
+    got = bvh.trace(o, d, traversal="wide8", active=active, tmax=tmax)
+    ref = bvh.trace(o, d, traversal="wide8", active=active, tmax=tmax, counters=True)
+    assert_bitwise(got, ref, mesh)
+    assert np.all(got.prim[~active] == -1) and np.all(np.isinf(got.t[~active]))
+    assert np.all(got.prim[lane % 11 == 5] == -1)
+
+
+def test_ties_go_to_the_lower_triangle_index():
+    """Two coincident copies of a triangle: every 8-wide path reports the lower index, as the
+    brute-force reference does, whichever leaf it reaches first."""
+    v, f = mesh_arrays("suzanne")
+    f2 = np.concatenate([f, f[::-1]])  # each triangle twice, the copies in reverse order
+    o, d = camera_rays(v, 64, 48)
+    bvh = bbh.BBH(v, f2, builder="sah")
+    ref = bbh.brute_force(v, f2, o, d)
+    for counters in (False, True):
+        got = bvh.trace(o, d, traversal="wide8", counters=counters)
+        hit = got.hit & ref.hit
+        assert hit.mean() > 0.1
+        np.testing.assert_array_equal(got.prim[hit], ref.prim[hit])
+        assert np.all(got.prim[hit] < len(f))
