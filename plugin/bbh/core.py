@@ -5,6 +5,7 @@ import numpy as np
 
 from . import _core
 from .arrays import is_drjit, on_cuda_device, range_args, ray_components
+from .hit_arrays import check_output, drjit_float_type, host_hit_arrays
 from .hits import Hits
 from .names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS, traversal_id
 from .params import check_int_range
@@ -76,7 +77,7 @@ class BBH:
 
     def trace(self, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur",
               counters: bool = False, robust: bool = False, any_hit: bool = False,
-              threads: int | None = None, active=None) -> Hits:
+              threads: int | None = None, active=None, output: str | None = None) -> Hits:
         """Traces rays; origins and directions are (N, 3) arrays or Dr.Jit 3-vectors.
 
         Hits are accepted for tmin < t < tmax (defaults 0 and inf; scalars or per-ray arrays).
@@ -85,30 +86,34 @@ class BBH:
         found in range is returned (shadow rays), not necessarily the closest.
         active: optional per-ray mask (bool array or Dr.Jit Bool); inactive rays are reported
         as misses and cost no box or triangle test (as do rays with tmax <= tmin).
+        output: None (NumPy hits for host rays, arrays of the rays' library for CUDA rays),
+        'numpy', or 'drjit': Dr.Jit arrays of the rays' variant (Float, Int32, UInt32) that the
+        core writes in place, for Dr.Jit rays on either backend.
         """
         tid = traversal_id(traversal)
+        check_output(output)
         if on_cuda_device(origins) or on_cuda_device(directions):
             from . import cuda
 
             if active is not None:
                 raise ValueError("active masks are supported on the CPU only; mask CUDA rays with tmax <= tmin")
+            if output == "numpy":
+                raise ValueError("CUDA rays give device arrays; output='numpy' is for host rays")
+            if output == "drjit" and not (is_drjit(origins) and is_drjit(directions)):
+                raise ValueError("output='drjit' needs Dr.Jit rays; these CUDA rays come from another library")
             return cuda.trace(self, origins, directions, tmin, tmax, traversal=traversal, counters=counters,
                               robust=robust, any_hit=any_hit)
+        float_type = drjit_float_type(origins, directions) if output == "drjit" else None
         o, d, n = ray_components(origins, directions)
         mask = _active_mask(active, n)
-        t = np.empty(n, np.float32)
-        u = np.empty(n, np.float32)
-        v = np.empty(n, np.float32)
-        prim = np.empty(n, np.int32)
-        box = np.zeros(n, np.uint32) if counters else None
-        tri = np.zeros(n, np.uint32) if counters else None
+        out = host_hit_arrays(n, bool(counters), float_type)
         lo, hi, lo_s, hi_s = range_args(tmin, tmax, n)
         totals = _core.trace(
             self._tree, ox=o[0], oy=o[1], oz=o[2], dx=d[0], dy=d[1], dz=d[2], tmin=lo, tmax=hi,
-            tmin_default=lo_s, tmax_default=hi_s, t=t, u=u, v=v, prim=prim, box_tests=box, tri_tests=tri,
+            tmin_default=lo_s, tmax_default=hi_s, **out,
             traversal=tid, any_hit=bool(any_hit), robust=bool(robust), counters=bool(counters),
             threads=_threads(threads), active=mask)
-        return Hits(t, prim, u, v, box, tri, totals)
+        return Hits(out["t"], out["prim"], out["u"], out["v"], out["box_tests"], out["tri_tests"], totals)
 
     def __repr__(self) -> str:
         return (f"BBH(triangles={self.tri_count}, builder='{self.builder}', nodes={self.node_count}, "

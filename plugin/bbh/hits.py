@@ -1,4 +1,5 @@
-"""Hits: per-ray results of a trace (CPU NumPy arrays, or device arrays from bbh.cuda)."""
+"""Hits: per-ray results of a trace (NumPy arrays, Dr.Jit arrays with output='drjit', or device
+arrays from bbh.cuda)."""
 from __future__ import annotations
 
 from dataclasses import dataclass, field

@@ -160,8 +160,10 @@ class BBHSceneAccel(_AccelBase):
         tmax = _masked_maxt(dr, mi, ray, active)
         self._sync_rays(ray, tmax)
         start = time.perf_counter()
+        # output='drjit': the core writes into Dr.Jit buffers on both backends, so the
+        # conversion below only passes the arrays through.
         hits = self.bvh.trace(ray.o, ray.d, tmax=tmax, traversal=self.traversal, counters=counters,
-                              robust=self.robust, any_hit=any_hit)
+                              robust=self.robust, any_hit=any_hit, output="drjit")
         mid = time.perf_counter()
         out = hits_to_drjit(hits, mi)
         self.stats.trace_seconds += mid - start

@@ -1,8 +1,9 @@
 """The one crossing from core hit results to Dr.Jit: `hits_to_drjit`.
 
-`bvh.trace` returns NumPy arrays for CPU rays and (being built) Dr.Jit device arrays for CUDA
-rays; every caller in the plugin goes through this function so that the two cases stay one
-code path: NumPy fields are converted, Dr.Jit fields pass through unchanged.
+The plugin traces with `bvh.trace(..., output="drjit")`, whose fields are Dr.Jit arrays on both
+backends (the core writes into Dr.Jit-owned buffers: LLVM arrays on the CPU, device arrays on
+CUDA), so here they pass through unchanged. NumPy fields (a trace without output="drjit") are
+still converted, for callers holding NumPy hits.
 """
 from __future__ import annotations
 
