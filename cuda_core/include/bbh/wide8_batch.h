@@ -18,6 +18,88 @@ namespace bbh {
 // Trees of at most this many nodes are traced as packets whatever the rays.
 constexpr uint32_t kPacketTreeNodes = 8;
 
+namespace detail {
+
+inline __m256 pow2_lanes(__m256i k) {  // pow2f of each lane: 2^k built from its bits
+    k = _mm256_min_epi32(_mm256_max_epi32(k, _mm256_set1_epi32(-126)), _mm256_set1_epi32(127));
+    return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(k, _mm256_set1_epi32(127)), 23));
+}
+
+inline __m256 finite_lanes(__m256 x) {
+    return _mm256_cmp_ps(_mm256_sub_ps(x, x), _mm256_setzero_ps(), _CMP_EQ_OQ);
+}
+
+// ray_is_valid on eight lanes.
+inline __m256 valid_lanes(const __m256* o, const __m256* d, __m256 tmin, __m256 tmax) {
+    const __m256 zero = _mm256_setzero_ps();
+    __m256 ok = _mm256_and_ps(_mm256_and_ps(finite_lanes(o[0]), finite_lanes(o[1])), finite_lanes(o[2]));
+    ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_and_ps(finite_lanes(d[0]), finite_lanes(d[1])), finite_lanes(d[2])));
+    ok = _mm256_and_ps(ok, finite_lanes(tmin));
+    const __m256 nonzero = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(d[0], zero, _CMP_NEQ_OQ), _mm256_cmp_ps(d[1], zero, _CMP_NEQ_OQ)),
+                                        _mm256_cmp_ps(d[2], zero, _CMP_NEQ_OQ));
+    return _mm256_and_ps(_mm256_and_ps(ok, nonzero), _mm256_cmp_ps(tmin, tmax, _CMP_LT_OQ));
+}
+
+// Rays [first, first + count) of the batch into the tree's frame as one packet: the operations
+// of ray_to_frame and make_ray lane by lane (so each lane holds bitwise the Ray that the one-ray
+// path builds), three divisions per packet instead of three per ray. Returns the lanes to trace
+// (active, valid, in range); the others hold a harmless ray and t = -inf.
+inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t first, int count, Packet8& p,
+                            float* t_back) {
+    alignas(32) float in[8][kPacketLanes];  // ox oy oz dx dy dz tmin tmax
+    uint32_t active = 0;
+    for (int k = 0; k < kPacketLanes; ++k) {
+        const int64_t i = first + k;
+        const bool use = k < count && rays.is_active(i);
+        const Vec3 o = use ? rays.origin(i) : Vec3{0.0f, 0.0f, 0.0f};
+        const Vec3 d = use ? rays.direction(i) : Vec3{1.0f, 0.0f, 0.0f};
+        in[0][k] = o.x; in[1][k] = o.y; in[2][k] = o.z; in[3][k] = d.x; in[4][k] = d.y; in[5][k] = d.z;
+        in[6][k] = use ? rays.t_min(i) : 0.0f;
+        in[7][k] = use ? rays.t_max(i) : -kInf;
+        active |= uint32_t(use) << k;
+    }
+    __m256 o[3], d[3];
+    for (int a = 0; a < 3; ++a) { o[a] = _mm256_load_ps(in[a]); d[a] = _mm256_load_ps(in[3 + a]); }
+    __m256 tmin = _mm256_load_ps(in[6]), tmax = _mm256_load_ps(in[7]);
+    __m256 ok = valid_lanes(o, d, tmin, tmax);
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    const __m256 m = _mm256_max_ps(_mm256_andnot_ps(sign, d[0]),
+                                   _mm256_max_ps(_mm256_andnot_ps(sign, d[1]), _mm256_andnot_ps(sign, d[2])));
+    const __m256i exp_m = _mm256_sub_epi32(
+        _mm256_and_si256(_mm256_srli_epi32(_mm256_castps_si256(m), 23), _mm256_set1_epi32(0xff)), _mm256_set1_epi32(127));
+    __m256i kt = _mm256_add_epi32(_mm256_set1_epi32(bvh.frame_exp), exp_m);
+    kt = _mm256_min_epi32(_mm256_max_epi32(kt, _mm256_set1_epi32(-126)), _mm256_set1_epi32(126));
+    const __m256 so = _mm256_set1_ps(pow2f(bvh.frame_exp));
+    const __m256 sd = pow2_lanes(_mm256_sub_epi32(_mm256_set1_epi32(bvh.frame_exp), kt));
+    const __m256 ts = pow2_lanes(kt);
+    for (int a = 0; a < 3; ++a) { o[a] = _mm256_mul_ps(o[a], so); d[a] = _mm256_mul_ps(d[a], sd); }
+    tmin = _mm256_mul_ps(tmin, ts);
+    tmax = _mm256_mul_ps(tmax, ts);
+    ok = _mm256_and_ps(ok, valid_lanes(o, d, tmin, tmax));
+    _mm256_storeu_ps(t_back, pow2_lanes(_mm256_sub_epi32(_mm256_setzero_si256(), kt)));
+    const uint32_t lanes = active & uint32_t(_mm256_movemask_ps(ok));
+    // Lanes not traced get the placeholder ray (their inputs may be NaN or inf).
+    const __m256 use = lane_mask(lanes);
+    const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
+    const __m256 tiny = _mm256_set1_ps(1.17549435e-38f);
+    for (int a = 0; a < 3; ++a) {
+        p.o[a] = _mm256_blendv_ps(zero, o[a], use);
+        p.d[a] = _mm256_blendv_ps(a == 0 ? one : zero, d[a], use);
+        // safe_inverse: |x| < tiny becomes +-tiny (sign kept), then 1/x
+        const __m256 x = p.d[a];
+        const __m256 small = _mm256_cmp_ps(_mm256_andnot_ps(sign, x), tiny, _CMP_LT_OQ);
+        const __m256 safe = _mm256_blendv_ps(x, _mm256_or_ps(tiny, _mm256_and_ps(sign, x)), small);
+        p.inv[a] = _mm256_div_ps(one, safe);
+    }
+    p.tmin = _mm256_blendv_ps(zero, tmin, use);
+    p.t = _mm256_blendv_ps(_mm256_set1_ps(-kInf), tmax, use);
+    p.u = p.v = zero;
+    p.prim = _mm256_set1_epi32(-1);
+    return lanes;
+}
+
+}  // namespace detail
+
 inline void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin,
                               int64_t end, CounterTotals& totals) {
     using namespace detail;
@@ -25,26 +107,21 @@ inline void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const Hi
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
-        Ray r[kPacketLanes];
+        Packet8 p;
         float t_back[kPacketLanes];
-        uint32_t lanes = 0;
+        const uint32_t lanes = load_packet(bvh, rays, first, count, p, t_back);
+        // The one-ray walks (incoherent groups, and the packet's own fallback) read Rays.
         alignas(32) float o[3][kPacketLanes], d[3][kPacketLanes], inv[3][kPacketLanes], tmin[kPacketLanes],
             tmax[kPacketLanes];
-        for (int k = 0; k < kPacketLanes; ++k) {
-            const int64_t i = first + k;
-            const bool ok = k < count && rays.is_active(i) &&
-                            ray_to_frame(bvh.frame_exp, rays.origin(i), rays.direction(i), rays.t_min(i),
-                                         rays.t_max(i), r[k], t_back[k]);
-            if (!ok) r[k] = make_ray({0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, 0.0f, -kInf);  // never tested
-            lanes |= uint32_t(ok) << k;
-            for (int a = 0; a < 3; ++a) { o[a][k] = r[k].o[a]; d[a][k] = r[k].d[a]; inv[a][k] = r[k].inv[a]; }
-            tmin[k] = r[k].tmin;
-            tmax[k] = r[k].tmax;
-        }
-        Packet8 p;
         for (int a = 0; a < 3; ++a) {
-            p.o[a] = _mm256_load_ps(o[a]); p.d[a] = _mm256_load_ps(d[a]); p.inv[a] = _mm256_load_ps(inv[a]);
+            _mm256_store_ps(o[a], p.o[a]); _mm256_store_ps(d[a], p.d[a]); _mm256_store_ps(inv[a], p.inv[a]);
         }
+        _mm256_store_ps(tmin, p.tmin);
+        _mm256_store_ps(tmax, p.t);
+        Ray r[kPacketLanes];
+        for (int k = 0; k < kPacketLanes; ++k)
+            r[k] = Ray{{o[0][k], o[1][k], o[2][k]}, {d[0][k], d[1][k], d[2][k]}, {inv[0][k], inv[1][k], inv[2][k]},
+                       tmin[k], tmax[k]};
         bool coherent = __builtin_popcount(lanes) >= kPacketMinRays;
         for (int a = 0; a < 3; ++a) {
             const uint32_t neg = uint32_t(_mm256_movemask_ps(p.d[a])) & lanes;
@@ -53,10 +130,6 @@ inline void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const Hi
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
         if (coherent || (small_tree && lanes)) {
-            p.tmin = _mm256_load_ps(tmin);
-            p.t = _mm256_load_ps(tmax);
-            p.u = p.v = _mm256_setzero_ps();
-            p.prim = _mm256_set1_epi32(-1);
             traverse_wide8_packet(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
