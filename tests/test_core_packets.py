@@ -102,3 +102,27 @@ def test_ties_go_to_the_lower_triangle_index():
         assert hit.mean() > 0.1
         np.testing.assert_array_equal(got.prim[hit], ref.prim[hit])
         assert np.all(got.prim[hit] < len(f))
+
+
+@pytest.mark.parametrize("mesh", MESHES)
+def test_any_hit_packets_find_a_hit_exactly_when_there_is_one(mesh, restore_isa):
+    """Shadow rays as packets: a ray leaves its packet at its first hit, so the hit it reports
+    may differ from the one-ray walk's, but whether it hits may not; the hit is a real one."""
+    v, f = mesh_arrays(mesh)
+    o, d = camera_rays(v)
+    if mesh == "ico":  # a one-node tree: the incoherent rays take packets too
+        oa, da = mesh_rays(mesh)
+        o, d = np.concatenate([o, oa]), np.concatenate([d, da])
+    bvh = bbh.BBH(v, f, builder="sah")
+    closest = bvh.trace(o, d, traversal="wide8")
+    for name in supported_isas():
+        set_isa(name)
+        anyh = bvh.trace(o, d, traversal="wide8", any_hit=True)
+        np.testing.assert_array_equal(anyh.hit, closest.hit, err_msg=name)
+        assert np.all(anyh.t[anyh.hit] >= closest.t[anyh.hit]), name
+        # the reported triangle really is hit at the reported t: trace it alone
+        k = np.flatnonzero(anyh.hit)[:400]
+        for i in k[:: max(1, len(k) // 50)]:
+            one = bbh.BBH(v, f[[anyh.prim[i]]], builder="sah")
+            h = one.trace(o[i:i + 1], d[i:i + 1], traversal="wide8")
+            assert h.hit[0] and h.t[0] == anyh.t[i], (name, i)

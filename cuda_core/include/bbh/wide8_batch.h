@@ -1,5 +1,5 @@
-// The CPU batch loop of the 8-wide traversal in production mode (fast tests, closest hit, no
-// counters): groups of eight rays that head the same way go through the packet traversal
+// The CPU batch loop of the 8-wide traversal in production mode (fast tests, no counters;
+// closest or any hit): groups of eight rays that head the same way go through the packet traversal
 // (wide8_packet.h), other rays one by one. Host code for the AVX2 and AVX-512 builds.
 //
 // Measured with the project's harness on one core (README: "CPU traversal"): camera rays
@@ -100,8 +100,9 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
 
 }  // namespace detail
 
-inline void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin,
-                              int64_t end, CounterTotals& totals) {
+template <bool AnyHit>
+void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
+                       CounterTotals& totals) {
     using namespace detail;
     const Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
     const bool small_tree = w.node_count <= kPacketTreeNodes;
@@ -130,7 +131,7 @@ inline void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const Hi
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
         if (coherent || (small_tree && lanes)) {
-            traverse_wide8_packet(w, r, lanes, p);
+            traverse_wide8_packet<AnyHit>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
         } else {
@@ -138,7 +139,7 @@ inline void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const Hi
                 Hit h;
                 if (lanes >> k & 1) {
                     ProductionMode c;
-                    h = trace_ray<Traversal::Wide8, false, FastIntersector>(bvh, r[k], c);
+                    h = trace_ray<Traversal::Wide8, AnyHit, FastIntersector>(bvh, r[k], c);
                 }
                 t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
             }

@@ -93,12 +93,13 @@ inline __m256 lane_mask(uint32_t bits) {
 }
 
 // One ray's walk from (child, tris) to the end of that subtree, seeded with lane k's best hit.
+template <bool AnyHit>
 inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t child, uint32_t tris, Packet8& p) {
     alignas(32) float t[8], u[8], v[8];
     alignas(32) int32_t prim[8];
     _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
     _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
-    Wide8Walk<false, FastIntersector, ProductionMode> walk;
+    Wide8Walk<AnyHit, FastIntersector, ProductionMode> walk;
     walk.start(w, rays[k], FastIntersector::RayData{});
     walk.best = Hit{t[k], u[k], v[k], prim[k]};
     walk.child = child;
@@ -110,8 +111,12 @@ inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t chil
 }
 
 // Closest hits of the rays in `lanes` (bits of rays[0..7]; each already in the tree's frame).
+// AnyHit (shadow rays): a ray leaves the packet at its first leaf with a hit; which of its hits
+// it reports may then differ from the one-ray walk's, whether it hits does not.
+template <bool AnyHit>
 inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t lanes, Packet8& p) {
     if (w.node_count == 0 || lanes == 0) return;
+    uint32_t done = 0;  // any-hit: rays that have their hit
     PacketEntry stack[kWide8Stack];
     int sp = 0;
     int32_t child = 0;
@@ -119,7 +124,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     uint32_t active = lanes;
     for (;;) {
         if (uint32_t(__builtin_popcount(active)) < uint32_t(kPacketMinRays)) {
-            for (uint32_t m = active; m; m &= m - 1) finish_lane(w, rays, lowest_bit(m), child, tris, p);
+            for (uint32_t m = active; m; m &= m - 1) finish_lane<AnyHit>(w, rays, lowest_bit(m), child, tris, p);
         } else if (tris == 0) {
             const Node8& n = w.nodes[child];
             const __m256 act = lane_mask(active);
@@ -176,11 +181,16 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
             const __m256 act = lane_mask(active);
             const TriBlock* b = w.blocks + child;
             for (uint32_t i = 0; i < tris; ++i) intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), p, act);
+            if constexpr (AnyHit) {
+                done |= active & uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
+                                     _mm256_cmpgt_epi32(p.prim, _mm256_set1_epi32(-1)))));
+                if (done == lanes) return;
+            }
         }
         for (;;) {
             if (sp == 0) return;
             --sp;
-            active = lanes_le(stack[sp].tnear, p.t);
+            active = lanes_le(stack[sp].tnear, p.t) & ~done;
             if (active) break;
         }
         child = stack[sp].child;
