@@ -108,6 +108,15 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
+        if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
+            for (int64_t i = first; i < first + count; ++i) {
+                ProductionMode c;
+                trace_batch_item<Traversal::Wide8, AnyHit, FastIntersector>(bvh, rays, out, i, c);
+                ++totals.rays;
+                totals.hits += out.prim[i] >= 0;
+            }
+            continue;
+        }
         Packet8 p;
         float t_back[kPacketLanes];
         const uint32_t lanes = load_packet(bvh, rays, first, count, p, t_back);
@@ -130,7 +139,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         }
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
-        if (coherent || (small_tree && lanes)) {
+        if (coherent || (small_tree && __builtin_popcount(lanes) >= kPacketMinRays)) {
             traverse_wide8_packet<AnyHit>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
