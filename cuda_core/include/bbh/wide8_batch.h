@@ -100,9 +100,12 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
 
 }  // namespace detail
 
-template <bool AnyHit>
+// Robust mode (Isect = RobustIntersector) has no packet traversal yet: its rays only share the
+// packet's set-up and then walk one by one.
+template <bool AnyHit, class Isect>
 void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
                        CounterTotals& totals) {
+    constexpr bool kPackets = !Isect::conservative_boxes;
     using namespace detail;
     const Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
     const bool small_tree = w.node_count <= kPacketTreeNodes;
@@ -111,7 +114,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
             for (int64_t i = first; i < first + count; ++i) {
                 ProductionMode c;
-                trace_batch_item<Traversal::Wide8, AnyHit, FastIntersector>(bvh, rays, out, i, c);
+                trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
                 ++totals.rays;
                 totals.hits += out.prim[i] >= 0;
             }
@@ -139,7 +142,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         }
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
-        if (coherent || (small_tree && __builtin_popcount(lanes) >= kPacketMinRays)) {
+        if (kPackets && (coherent || (small_tree && __builtin_popcount(lanes) >= kPacketMinRays))) {
             traverse_wide8_packet<AnyHit>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
@@ -148,7 +151,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                 Hit h;
                 if (lanes >> k & 1) {
                     ProductionMode c;
-                    h = trace_ray<Traversal::Wide8, AnyHit, FastIntersector>(bvh, r[k], c);
+                    h = trace_ray<Traversal::Wide8, AnyHit, Isect>(bvh, r[k], c);
                 }
                 t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
             }

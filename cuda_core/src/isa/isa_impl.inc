@@ -44,9 +44,9 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
             using Counter = CounterFor<decltype(C)::value>;
             CounterTotals local;
 #if BBH_AVX2
-            // Production queries in fast mode: coherent groups of rays as packets (wide8_batch.h).
-            if constexpr (decltype(T)::value == Traversal::Wide8 && !decltype(R)::value && !decltype(C)::value) {
-                trace_wide8_batch<decltype(A)::value>(bvh, rays, out, begin, end, local);
+            // Production queries: coherent groups of rays as packets (wide8_batch.h).
+            if constexpr (decltype(T)::value == Traversal::Wide8 && !decltype(C)::value) {
+                trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, begin, end, local);
                 to_array(local, totals);
                 return;
             }
