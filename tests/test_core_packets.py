@@ -126,3 +126,32 @@ def test_any_hit_packets_find_a_hit_exactly_when_there_is_one(mesh, restore_isa)
             one = bbh.BBH(v, f[[anyh.prim[i]]], builder="sah")
             h = one.trace(o[i:i + 1], d[i:i + 1], traversal="wide8")
             assert h.hit[0] and h.t[0] == anyh.t[i], (name, i)
+
+
+def test_turning_packets_off_gives_the_same_hits():
+    from bbh.core import packets, set_packets
+    from bbh.rays import camera_rays as pinhole
+
+    v, f = mesh_arrays("bunny")
+    o, d = pinhole(v, 96, 64)
+    bvh = bbh.BBH(v, f, builder="sah")
+    assert packets()
+    on = bvh.trace(o, d, traversal="wide8")
+    before = set_packets(False)
+    try:
+        assert before is True and not packets()
+        off = bvh.trace(o, d, traversal="wide8")
+    finally:
+        set_packets(True)
+    assert on.hit.mean() > 0.2
+    assert_bitwise(on, off, "packets off")
+
+
+def test_packets_can_be_turned_off_from_the_environment():
+    import subprocess
+    import sys
+
+    code = "import bbh.core as c; print(c.packets())"
+    out = subprocess.run([sys.executable, "-c", code], env={**__import__("os").environ, "BBH_PACKETS": "0"},
+                         capture_output=True, text=True, check=True).stdout.strip()
+    assert out == "False"

@@ -125,6 +125,10 @@ NB_MODULE(_core, m) {
 
     m.def("isa", []() { return std::string(bbh::isa_name(bbh::current_isa())); },
           "the instruction set traces use now (scalar, default, avx2, avx512)");
+    m.def("packets", []() { return bbh::packets_enabled(); },
+          "Whether the 8-wide CPU traversal traces coherent groups of rays as packets.");
+    m.def("set_packets", [](bool enabled) { bbh::set_packets(enabled); }, "enabled"_a,
+          "Turns packet tracing on or off for later traces (BBH_PACKETS=0 turns it off at start-up).");
     m.def("set_isa",
           [](const std::string& name) {
               bbh::Isa isa;

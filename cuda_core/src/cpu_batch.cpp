@@ -83,6 +83,19 @@ Isa best_isa() {
 
 Isa current_isa() { return Isa(isa_state().load(std::memory_order_relaxed)); }
 
+namespace {
+std::atomic<bool>& packets_state() {
+    static std::atomic<bool> state{[] {
+        const char* env = std::getenv("BBH_PACKETS");
+        return !(env && std::strcmp(env, "0") == 0);
+    }()};
+    return state;
+}
+}  // namespace
+
+bool packets_enabled() { return packets_state().load(std::memory_order_relaxed); }
+void set_packets(bool enabled) { packets_state().store(enabled, std::memory_order_relaxed); }
+
 bool set_isa(Isa isa) {
     if (!isa_supported(isa)) return false;
     isa_state().store(int(isa), std::memory_order_relaxed);
@@ -172,8 +185,10 @@ CounterTotals trace_range_default(const BBHView& bvh, const RayBatch& rays, cons
 CounterTotals trace_range(const IsaEntry* isa, const BBHView& bvh, const RayBatch& rays, const HitBatch& out,
                           const TraceOptions& opt, int64_t begin, int64_t end) {
     if (!isa) return trace_range_default(bvh, rays, out, opt, begin, end);
+    TraceOptions o = opt;
+    o.packets = opt.packets && packets_enabled();
     uint64_t t[4] = {0, 0, 0, 0};
-    isa->trace(&bvh, &rays, &out, &opt, begin, end, t);
+    isa->trace(&bvh, &rays, &out, &o, begin, end, t);
     return CounterTotals{t[0], t[1], t[2], t[3]};
 }
 

@@ -27,6 +27,11 @@ Isa best_isa();
 Isa current_isa();
 bool set_isa(Isa isa);
 
+// Whether the 8-wide traversal may trace groups of rays as packets (wide8_batch.h): on unless
+// turned off (set_packets, or BBH_PACKETS=0 at start-up), which benchmarks the one-ray path.
+bool packets_enabled();
+void set_packets(bool enabled);
+
 }  // namespace bbh
 
 // Entry points of the ISA translation units. totals: rays, hits, box tests, triangle tests

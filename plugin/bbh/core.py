@@ -177,6 +177,20 @@ def supported_isas() -> list[str]:
     return list(_core.supported_isas())
 
 
+def packets() -> bool:
+    """Whether the 8-wide CPU traversal traces coherent groups of eight rays as packets."""
+    return bool(_core.packets())
+
+
+def set_packets(enabled: bool) -> bool:
+    """Turns packet tracing on or off for later traces (the environment variable BBH_PACKETS=0
+    turns it off at import); returns the previous setting. Hits are the same either way (the
+    one-ray path is what the counting mode and the scalar ISA always run)."""
+    previous = packets()
+    _core.set_packets(bool(enabled))
+    return previous
+
+
 def set_isa(name: str) -> str:
     """Forces the instruction set of later traces (the environment variable BBH_ISA does the
     same at import); returns the previous one. Raises ValueError for one this CPU lacks."""

@@ -31,3 +31,18 @@ def article_rays(vertices, n: int, seed: int = DEFAULT_SEED, radius_scale: float
     d = np.empty((n, 3), np.float32)
     _core.article_rays(int(n), int(seed), *map(float, center), float(radius), o, d, int(threads or 0))
     return o, d
+
+
+def camera_rays(vertices, width: int = 1000, height: int = 1000) -> tuple[np.ndarray, np.ndarray]:
+    """A pinhole camera's primary rays, row by row, looking down -z at the mesh from twice its
+    size away (the field of view spans the mesh): the coherent counterpart of article_rays."""
+    width = check_int_range(width, "width", 1, 2**20)
+    height = check_int_range(height, "height", 1, 2**20)
+    v = np.asarray(vertices, np.float64)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    center, extent = 0.5 * (lo + hi), float((hi - lo).max())
+    x, y = np.meshgrid((np.arange(width) + 0.5) / width - 0.5, (np.arange(height) + 0.5) / height - 0.5)
+    d = np.stack([x.ravel(), -y.ravel(), np.full(x.size, -1.5)], axis=1)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.broadcast_to(center + np.array([0.0, 0.0, 2.0 * extent]), d.shape)
+    return np.ascontiguousarray(o, np.float32), d.astype(np.float32)

@@ -11,6 +11,7 @@ struct TraceOptions {
     bool any_hit = false;
     bool robust = false;
     bool counters = false;
+    bool packets = true;  // the 8-wide CPU traversal may trace coherent rays as packets
 };
 
 template <bool B> using Bool = std::integral_constant<bool, B>;

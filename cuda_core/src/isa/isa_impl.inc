@@ -46,9 +46,11 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
 #if BBH_AVX2
             // Production queries: coherent groups of rays as packets (wide8_batch.h).
             if constexpr (decltype(T)::value == Traversal::Wide8 && !decltype(C)::value) {
-                trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, begin, end, local);
-                to_array(local, totals);
-                return;
+                if (opt.packets) {
+                    trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, begin, end, local);
+                    to_array(local, totals);
+                    return;
+                }
             }
 #endif
             for (int64_t i = begin; i < end; ++i) {
