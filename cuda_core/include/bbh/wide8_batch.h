@@ -46,21 +46,48 @@ inline __m256 valid_lanes(const __m256* o, const __m256* d, __m256 tmin, __m256 
 // (active, valid, in range); the others hold a harmless ray and t = -inf.
 inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t first, int count, Packet8& p,
                             float* t_back) {
-    alignas(32) float in[8][kPacketLanes];  // ox oy oz dx dy dz tmin tmax
-    uint32_t active = 0;
-    for (int k = 0; k < kPacketLanes; ++k) {
-        const int64_t i = first + k;
-        const bool use = k < count && rays.is_active(i);
-        const Vec3 o = use ? rays.origin(i) : Vec3{0.0f, 0.0f, 0.0f};
-        const Vec3 d = use ? rays.direction(i) : Vec3{1.0f, 0.0f, 0.0f};
-        in[0][k] = o.x; in[1][k] = o.y; in[2][k] = o.z; in[3][k] = d.x; in[4][k] = d.y; in[5][k] = d.z;
-        in[6][k] = use ? rays.t_min(i) : 0.0f;
-        in[7][k] = use ? rays.t_max(i) : -kInf;
-        active |= uint32_t(use) << k;
+    __m256 o[3], d[3], tmin, tmax;
+    uint32_t active;
+    auto gatherable = [](const StridedFloat& c) { return !c.data || (c.stride >= -(1 << 24) && c.stride <= (1 << 24)); };
+    if (count == kPacketLanes && gatherable(rays.ox) && gatherable(rays.oy) && gatherable(rays.oz) &&
+        gatherable(rays.dx) && gatherable(rays.dy) && gatherable(rays.dz) && gatherable(rays.tmin) &&
+        gatherable(rays.tmax)) {
+        // A full group: each column in one load (contiguous) or one gather (strided, e.g. the
+        // (N, 3) arrays of the Python API); lanes the mask turns off are replaced below.
+        auto column = [&](const StridedFloat& c, float fallback) {
+            if (!c.data) return _mm256_set1_ps(fallback);
+            const float* base = c.data + first * c.stride;
+            if (c.stride == 1) return _mm256_loadu_ps(base);
+            const __m256i idx = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
+                                                   _mm256_set1_epi32(int32_t(c.stride)));
+            return _mm256_i32gather_ps(base, idx, 4);
+        };
+        o[0] = column(rays.ox, 0.0f); o[1] = column(rays.oy, 0.0f); o[2] = column(rays.oz, 0.0f);
+        d[0] = column(rays.dx, 1.0f); d[1] = column(rays.dy, 0.0f); d[2] = column(rays.dz, 0.0f);
+        tmin = column(rays.tmin, rays.tmin_default);
+        tmax = column(rays.tmax, rays.tmax_default);
+        active = 0xFFu;
+        if (rays.active) {
+            const __m128i bytes = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(rays.active + first));
+            active = ~uint32_t(_mm_movemask_epi8(_mm_cmpeq_epi8(bytes, _mm_setzero_si128()))) & 0xFFu;
+        }
+    } else {
+        alignas(32) float in[8][kPacketLanes];  // ox oy oz dx dy dz tmin tmax
+        active = 0;
+        for (int k = 0; k < kPacketLanes; ++k) {
+            const int64_t i = first + k;
+            const bool use = k < count && rays.is_active(i);
+            const Vec3 ro = use ? rays.origin(i) : Vec3{0.0f, 0.0f, 0.0f};
+            const Vec3 rd = use ? rays.direction(i) : Vec3{1.0f, 0.0f, 0.0f};
+            in[0][k] = ro.x; in[1][k] = ro.y; in[2][k] = ro.z; in[3][k] = rd.x; in[4][k] = rd.y; in[5][k] = rd.z;
+            in[6][k] = use ? rays.t_min(i) : 0.0f;
+            in[7][k] = use ? rays.t_max(i) : -kInf;
+            active |= uint32_t(use) << k;
+        }
+        for (int a = 0; a < 3; ++a) { o[a] = _mm256_load_ps(in[a]); d[a] = _mm256_load_ps(in[3 + a]); }
+        tmin = _mm256_load_ps(in[6]);
+        tmax = _mm256_load_ps(in[7]);
     }
-    __m256 o[3], d[3];
-    for (int a = 0; a < 3; ++a) { o[a] = _mm256_load_ps(in[a]); d[a] = _mm256_load_ps(in[3 + a]); }
-    __m256 tmin = _mm256_load_ps(in[6]), tmax = _mm256_load_ps(in[7]);
     __m256 ok = valid_lanes(o, d, tmin, tmax);
     const __m256 sign = _mm256_set1_ps(-0.0f);
     const __m256 m = _mm256_max_ps(_mm256_andnot_ps(sign, d[0]),
