@@ -193,8 +193,7 @@ private:
             copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
             copy(TMAX, ray.maxt);
             copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
-            std::fill(col[T], col[T] + size, dr::Infinity<float>);
-            std::fill(col[PRIM], col[PRIM] + size, -1.f);
+            // T and PRIM need no initial values: every lane is written (misses included).
         }
 
         template <typename V> void copy(Column c, const V &src) {
@@ -203,7 +202,7 @@ private:
                 if (dr::width(src) == size) dr::store(dst, src);
                 else std::fill(dst, dst + size, dr::slice(src, 0));  // a broadcast literal
             } else if constexpr (dr::is_array_v<V>) {
-                for (size_t i = 0; i < size; ++i) dst[i] = src.entry(i);
+                dr::store(dst, src);  // one vector store per column of an Embree packet
             } else {
                 dst[0] = src;
             }
