@@ -148,6 +148,17 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             }
             continue;
         }
+        if (rays.active && count == kPacketLanes) {
+            uint64_t bytes;  // Embree's packets often have few lanes on: skip groups with none
+            __builtin_memcpy(&bytes, rays.active + first, sizeof bytes);
+            if (bytes == 0) {
+                for (int64_t i = first; i < first + count; ++i) {
+                    out.t[i] = kInf; out.u[i] = 0.0f; out.v[i] = 0.0f; out.prim[i] = -1;
+                }
+                totals.rays += uint64_t(count);
+                continue;
+            }
+        }
         Packet8 p;
         float t_back[kPacketLanes];
         const uint32_t lanes = load_packet(bvh, rays, first, count, p, t_back);
