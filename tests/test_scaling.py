@@ -40,3 +40,16 @@ def test_scaling_json_has_a_row_per_mesh(capsys):
         assert r["build_ms"] > 0 and r["mrays_per_s"] > 0 and r["mitsuba_mrays_per_s"] > 0
         assert 0 < r["layout_bytes_per_triangle"] < r["bytes_per_triangle"]
         assert r["agreement"] > 0.999  # same triangle as Mitsuba for (almost) every ray
+
+
+def test_scaling_runs_outside_the_checkout(tmp_path):
+    """The installed CLI finds its experiments as bbh.comparisons from any folder (a run from
+    the checkout root would also find a top-level `comparisons` and hide a wrong import)."""
+    import subprocess
+    import sys
+
+    code = ("import sys; from bbh.cli import main; "
+            "sys.exit(main(['bench', '--scaling', '--rays', '2000', '--repeats', '1', '--json']))")
+    out = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert '"triangles"' in out.stdout

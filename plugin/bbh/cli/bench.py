@@ -196,7 +196,7 @@ def run_throughput(args) -> int:
 def run_scaling(args) -> int:
     from tqdm import tqdm
 
-    from comparisons.throughput import SCALING_LEVELS, SCALING_LEVELS_BIG, scaling
+    from bbh.comparisons.throughput import SCALING_LEVELS, SCALING_LEVELS_BIG, scaling
 
     levels = SCALING_LEVELS_BIG if args.big else SCALING_LEVELS
     with tqdm(total=len(levels), desc="scaling", unit="mesh", disable=args.json) as bar:
