@@ -2,12 +2,12 @@
 // closest or any hit): groups of eight rays that head the same way go through the packet traversal
 // (wide8_packet.h), other rays one by one. Host code for the AVX2 and AVX-512 builds.
 //
-// Measured with the project's harness on one core (README: "CPU traversal"): camera rays
-// (a pinhole grid) trace 1.5-1.7x faster as packets on the bunny, Suzanne and the
-// icosahedron, while the article's incoherent rays trace 1.3x slower on the bunny and Suzanne,
-// whose packets part ways below the root and lose each ray's own near-to-far order. Hence the
-// test below: a shared direction octant (camera rays, rays toward one light), or a tree of a
-// few nodes, which every ray of a packet visits anyway (the icosahedron: 1.3x faster).
+// Packets pay where a group's rays visit the same nodes: coherent camera rays trace about twice
+// as fast, and the icosahedron's one-node tree 1.6x for any rays, while for the article's
+// incoherent rays on larger trees (the bunny, Suzanne) packets lose each ray's own near-to-far
+// order below the root and were slower (python -m bbh.comparisons.packet_benchmark; README).
+// Hence the test below: a shared direction octant (camera rays, rays toward one light), or a
+// tree of a few nodes, which every ray of a packet visits anyway.
 #pragma once
 #include "ray_batch.h"
 #include "wide8_packet.h"
