@@ -152,6 +152,35 @@ BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float 
 }
 
 #if BBH_AVX2
+// Moller-Trumbore's determinant, barycentrics and distance for eight (triangle, ray) pairs:
+// eight triangles against one ray (intersect_block_pair_fast), or one triangle against eight
+// rays (the packets of wide8_packet.h). The operations and their order are those of
+// intersect_moller_trumbore, so each pair rounds exactly as there.
+struct MollerTrumbore8 {
+    __m256 det, u, v, t;
+};
+
+inline MollerTrumbore8 moller_trumbore8(const __m256 p0[3], const __m256 e1[3], const __m256 e2[3],
+                                        const __m256 d[3], const __m256 o[3]) {
+    auto cross = [](const __m256* a, const __m256* b, __m256* c) {
+        c[0] = _mm256_sub_ps(_mm256_mul_ps(a[1], b[2]), _mm256_mul_ps(a[2], b[1]));
+        c[1] = _mm256_sub_ps(_mm256_mul_ps(a[2], b[0]), _mm256_mul_ps(a[0], b[2]));
+        c[2] = _mm256_sub_ps(_mm256_mul_ps(a[0], b[1]), _mm256_mul_ps(a[1], b[0]));
+    };
+    auto dot = [](const __m256* a, const __m256* b) {
+        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(a[0], b[0]), _mm256_mul_ps(a[1], b[1])),
+                             _mm256_mul_ps(a[2], b[2]));
+    };
+    __m256 pv[3], qv[3];
+    cross(d, e2, pv);
+    const __m256 det = dot(e1, pv);
+    const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
+    const __m256 tv[3] = {_mm256_sub_ps(o[0], p0[0]), _mm256_sub_ps(o[1], p0[1]), _mm256_sub_ps(o[2], p0[2])};
+    const __m256 u = _mm256_mul_ps(dot(tv, pv), inv_det);
+    cross(tv, e1, qv);
+    return MollerTrumbore8{det, u, _mm256_mul_ps(dot(d, qv), inv_det), _mm256_mul_ps(dot(e2, qv), inv_det)};
+}
+
 // Moller-Trumbore on two 4-wide blocks (eight triangles) in one AVX step: the operations of
 // intersect_block_fast in the same order, so each triangle rounds exactly as there; ties go to
 // the lower triangle index (nearer_by_prim). An any-hit query takes a hit of the first block if
@@ -163,23 +192,11 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
     const __m256 p0x = ld(0, 0), p0y = ld(0, 1), p0z = ld(0, 2);
     const __m256 e1x = _mm256_sub_ps(ld(1, 0), p0x), e1y = _mm256_sub_ps(ld(1, 1), p0y), e1z = _mm256_sub_ps(ld(1, 2), p0z);
     const __m256 e2x = _mm256_sub_ps(ld(2, 0), p0x), e2y = _mm256_sub_ps(ld(2, 1), p0y), e2z = _mm256_sub_ps(ld(2, 2), p0z);
-    const __m256 dx = _mm256_set1_ps(r.d.x), dy = _mm256_set1_ps(r.d.y), dz = _mm256_set1_ps(r.d.z);
-    const __m256 pvx = _mm256_sub_ps(_mm256_mul_ps(dy, e2z), _mm256_mul_ps(dz, e2y));
-    const __m256 pvy = _mm256_sub_ps(_mm256_mul_ps(dz, e2x), _mm256_mul_ps(dx, e2z));
-    const __m256 pvz = _mm256_sub_ps(_mm256_mul_ps(dx, e2y), _mm256_mul_ps(dy, e2x));
-    const __m256 det = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e1x, pvx), _mm256_mul_ps(e1y, pvy)), _mm256_mul_ps(e1z, pvz));
-    const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
-    const __m256 tvx = _mm256_sub_ps(_mm256_set1_ps(r.o.x), p0x), tvy = _mm256_sub_ps(_mm256_set1_ps(r.o.y), p0y),
-                 tvz = _mm256_sub_ps(_mm256_set1_ps(r.o.z), p0z);
-    const __m256 u = _mm256_mul_ps(
-        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(tvx, pvx), _mm256_mul_ps(tvy, pvy)), _mm256_mul_ps(tvz, pvz)), inv_det);
-    const __m256 qvx = _mm256_sub_ps(_mm256_mul_ps(tvy, e1z), _mm256_mul_ps(tvz, e1y));
-    const __m256 qvy = _mm256_sub_ps(_mm256_mul_ps(tvz, e1x), _mm256_mul_ps(tvx, e1z));
-    const __m256 qvz = _mm256_sub_ps(_mm256_mul_ps(tvx, e1y), _mm256_mul_ps(tvy, e1x));
-    const __m256 v = _mm256_mul_ps(
-        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, qvx), _mm256_mul_ps(dy, qvy)), _mm256_mul_ps(dz, qvz)), inv_det);
-    const __m256 t = _mm256_mul_ps(
-        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e2x, qvx), _mm256_mul_ps(e2y, qvy)), _mm256_mul_ps(e2z, qvz)), inv_det);
+    const __m256 e1[3] = {e1x, e1y, e1z}, e2[3] = {e2x, e2y, e2z}, p0[3] = {p0x, p0y, p0z};
+    const __m256 d[3] = {_mm256_set1_ps(r.d.x), _mm256_set1_ps(r.d.y), _mm256_set1_ps(r.d.z)};
+    const __m256 o[3] = {_mm256_set1_ps(r.o.x), _mm256_set1_ps(r.o.y), _mm256_set1_ps(r.o.z)};
+    const MollerTrumbore8 m = moller_trumbore8(p0, e1, e2, d, o);
+    const __m256 det = m.det, u = m.u, v = m.v, t = m.t;
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
     __m256 ok = _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ);
     ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(u, zero, _CMP_GE_OQ), _mm256_cmp_ps(u, one, _CMP_LE_OQ)));

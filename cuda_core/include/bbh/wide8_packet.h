@@ -52,22 +52,9 @@ inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m2
                  e1z = _mm256_sub_ps(_mm256_set1_ps(b.p[1][2][k]), p0z);
     const __m256 e2x = _mm256_sub_ps(_mm256_set1_ps(b.p[2][0][k]), p0x), e2y = _mm256_sub_ps(_mm256_set1_ps(b.p[2][1][k]), p0y),
                  e2z = _mm256_sub_ps(_mm256_set1_ps(b.p[2][2][k]), p0z);
-    const __m256 dx = p.d[0], dy = p.d[1], dz = p.d[2];
-    const __m256 pvx = _mm256_sub_ps(_mm256_mul_ps(dy, e2z), _mm256_mul_ps(dz, e2y));
-    const __m256 pvy = _mm256_sub_ps(_mm256_mul_ps(dz, e2x), _mm256_mul_ps(dx, e2z));
-    const __m256 pvz = _mm256_sub_ps(_mm256_mul_ps(dx, e2y), _mm256_mul_ps(dy, e2x));
-    const __m256 det = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e1x, pvx), _mm256_mul_ps(e1y, pvy)), _mm256_mul_ps(e1z, pvz));
-    const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
-    const __m256 tvx = _mm256_sub_ps(p.o[0], p0x), tvy = _mm256_sub_ps(p.o[1], p0y), tvz = _mm256_sub_ps(p.o[2], p0z);
-    const __m256 u = _mm256_mul_ps(
-        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(tvx, pvx), _mm256_mul_ps(tvy, pvy)), _mm256_mul_ps(tvz, pvz)), inv_det);
-    const __m256 qvx = _mm256_sub_ps(_mm256_mul_ps(tvy, e1z), _mm256_mul_ps(tvz, e1y));
-    const __m256 qvy = _mm256_sub_ps(_mm256_mul_ps(tvz, e1x), _mm256_mul_ps(tvx, e1z));
-    const __m256 qvz = _mm256_sub_ps(_mm256_mul_ps(tvx, e1y), _mm256_mul_ps(tvy, e1x));
-    const __m256 v = _mm256_mul_ps(
-        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(dx, qvx), _mm256_mul_ps(dy, qvy)), _mm256_mul_ps(dz, qvz)), inv_det);
-    const __m256 t = _mm256_mul_ps(
-        _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(e2x, qvx), _mm256_mul_ps(e2y, qvy)), _mm256_mul_ps(e2z, qvz)), inv_det);
+    const __m256 p0[3] = {p0x, p0y, p0z}, e1[3] = {e1x, e1y, e1z}, e2[3] = {e2x, e2y, e2z};
+    const MollerTrumbore8 m = moller_trumbore8(p0, e1, e2, p.d, p.o);
+    const __m256 det = m.det, u = m.u, v = m.v, t = m.t;
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
     __m256 ok = _mm256_and_ps(lanes, _mm256_cmp_ps(det, zero, _CMP_NEQ_UQ));
     ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(u, zero, _CMP_GE_OQ), _mm256_cmp_ps(u, one, _CMP_LE_OQ)));
