@@ -329,6 +329,18 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
 }
 #endif
 
+#if BBH_AVX2
+// Fetches child k of node n (its node, or its first triangle blocks: four cache lines).
+inline void prefetch_child(const Wide8View& w, const Node8& n, int k) {
+    const char* p = n.leaf_tris[k] ? reinterpret_cast<const char*>(w.blocks + n.child[k])
+                                   : reinterpret_cast<const char*>(w.nodes + n.child[k]);
+    _mm_prefetch(p, _MM_HINT_T0);
+    _mm_prefetch(p + 64, _MM_HINT_T0);
+    _mm_prefetch(p + 128, _MM_HINT_T0);
+    _mm_prefetch(p + 192, _MM_HINT_T0);
+}
+#endif
+
 template <bool AnyHit, class Isect, class Counter>
 BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tris, const Ray& ray,
                             const typename Isect::RayData& rd, Hit& best, Counter& counter) {
@@ -429,15 +441,7 @@ private:
         // Incoherent rays miss the caches on most nodes: fetch every hit child's node (or
         // first triangle blocks) now, so that it arrives while this node is sorted and, for
         // the pushed ones, long before they are popped.
-        for (uint32_t m = w.prefetch ? mask : 0u; m; m &= m - 1) {
-            const int k = lowest_bit(m);
-            const char* p = n.leaf_tris[k] ? reinterpret_cast<const char*>(w.blocks + n.child[k])
-                                           : reinterpret_cast<const char*>(w.nodes + n.child[k]);
-            _mm_prefetch(p, _MM_HINT_T0);
-            _mm_prefetch(p + 64, _MM_HINT_T0);
-            _mm_prefetch(p + 128, _MM_HINT_T0);
-            _mm_prefetch(p + 192, _MM_HINT_T0);
-        }
+        for (uint32_t m = w.prefetch ? mask : 0u; m; m &= m - 1) prefetch_child(w, n, lowest_bit(m));
 #endif
         const int k0 = lowest_bit(mask);
         mask &= mask - 1;

@@ -139,12 +139,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
                 entered[hits] = uint32_t(_mm256_movemask_ps(in));
                 key[hits] = hmin(_mm256_blendv_ps(inf, tn, in));
                 order[hits++] = k;
-                const char* c = n.leaf_tris[k] ? reinterpret_cast<const char*>(w.blocks + n.child[k])
-                                               : reinterpret_cast<const char*>(w.nodes + n.child[k]);
-                _mm_prefetch(c, _MM_HINT_T0);
-                _mm_prefetch(c + 64, _MM_HINT_T0);
-                _mm_prefetch(c + 128, _MM_HINT_T0);
-                _mm_prefetch(c + 192, _MM_HINT_T0);
+                if (w.prefetch) prefetch_child(w, n, k);
             }
             if (hits > 0) {
                 // Push far-first (sorted by the packet's nearest entry), enter the nearest.
