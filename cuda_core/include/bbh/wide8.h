@@ -10,7 +10,7 @@
 #pragma once
 #include "wide.h"
 
-#if !defined(BBH_NO_SIMD) && !defined(__CUDACC__) && defined(__AVX2__) && defined(__FMA__)
+#if !defined(BBH_NO_SIMD) && !defined(__CUDACC__) && defined(__AVX2__)
 #include <immintrin.h>
 #define BBH_AVX2 1
 #else
@@ -58,9 +58,9 @@ namespace detail {
 struct Box8Ray {
     int near_off[3], far_off[3];  // float offsets into the node: a * 8 (+ 24 for hi)
     uint32_t zero_axes;           // robust mode: axes whose direction component is exactly 0
-    float o[3], inv[3], oi[3], tmin;  // oi = o * inv
+    float o[3], inv[3], tmin;
 #if BBH_AVX2
-    __m256 vo[3], vinv[3], voi[3], vtmin;
+    __m256 vo[3], vinv[3], vtmin;
 #endif
 };
 
@@ -72,39 +72,27 @@ BBH_HD Box8Ray make_box8_ray(const Ray& r) {
         b.far_off[a] = a * kWide8Width + (neg ? 0 : 3 * kWide8Width);
         b.o[a] = r.o[a];
         b.inv[a] = r.inv[a];
-        b.oi[a] = r.o[a] * r.inv[a];
     }
     b.zero_axes = uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2;
     b.tmin = r.tmin;
 #if BBH_AVX2
-    for (int a = 0; a < 3; ++a) {
-        b.vo[a] = _mm256_set1_ps(b.o[a]);
-        b.vinv[a] = _mm256_set1_ps(b.inv[a]);
-        b.voi[a] = _mm256_set1_ps(b.oi[a]);
-    }
+    for (int a = 0; a < 3; ++a) { b.vo[a] = _mm256_set1_ps(b.o[a]); b.vinv[a] = _mm256_set1_ps(b.inv[a]); }
     b.vtmin = _mm256_set1_ps(r.tmin);
 #endif
     return b;
 }
 
 // The eight slab tests of a node: entry distances into dist, hit children as a bit mask.
-// Fast mode takes each plane distance in one fused multiply-add, plane * inv - o * inv (one
-// rounding, as Embree does; std::fmaf where there is no FMA unit, so that every target rounds
-// alike). Conservative (robust mode) is box.h's conservative test, (plane - o) * inv: zero
-// direction components exact, exit distance padded by kSlabPad.
+// Conservative (robust mode) is box.h's conservative test: zero direction components exact,
+// exit distance padded by kSlabPad.
 template <bool Conservative>
 BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float dist[kWide8Width]) {
     const float* base = &n.lo[0][0];
 #if BBH_AVX2
     __m256 t0[3], t1[3];
     for (int a = 0; a < 3; ++a) {
-        if constexpr (Conservative) {
-            t0[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.near_off[a]), r.vo[a]), r.vinv[a]);
-            t1[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.far_off[a]), r.vo[a]), r.vinv[a]);
-        } else {
-            t0[a] = _mm256_fmsub_ps(_mm256_load_ps(base + r.near_off[a]), r.vinv[a], r.voi[a]);
-            t1[a] = _mm256_fmsub_ps(_mm256_load_ps(base + r.far_off[a]), r.vinv[a], r.voi[a]);
-        }
+        t0[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.near_off[a]), r.vo[a]), r.vinv[a]);
+        t1[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.far_off[a]), r.vo[a]), r.vinv[a]);
     }
     if constexpr (Conservative) {
         if (r.zero_axes) {
@@ -128,13 +116,8 @@ BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float 
     for (int k = 0; k < kWide8Width; ++k) {
         float t0[3], t1[3];
         for (int a = 0; a < 3; ++a) {
-            if (Conservative) {
-                t0[a] = (base[r.near_off[a] + k] - r.o[a]) * r.inv[a];
-                t1[a] = (base[r.far_off[a] + k] - r.o[a]) * r.inv[a];
-            } else {
-                t0[a] = fmaf(base[r.near_off[a] + k], r.inv[a], -r.oi[a]);
-                t1[a] = fmaf(base[r.far_off[a] + k], r.inv[a], -r.oi[a]);
-            }
+            t0[a] = (base[r.near_off[a] + k] - r.o[a]) * r.inv[a];
+            t1[a] = (base[r.far_off[a] + k] - r.o[a]) * r.inv[a];
             if (Conservative && (r.zero_axes >> a & 1)) {
                 const bool inside = r.o[a] >= n.lo[a][k] && r.o[a] <= n.hi[a][k];
                 t0[a] = inside ? -kInf : kInf;

@@ -117,7 +117,6 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
         const __m256 small = _mm256_cmp_ps(_mm256_andnot_ps(sign, x), tiny, _CMP_LT_OQ);
         const __m256 safe = _mm256_blendv_ps(x, _mm256_or_ps(tiny, _mm256_and_ps(sign, x)), small);
         p.inv[a] = _mm256_div_ps(one, safe);
-        p.oi[a] = _mm256_mul_ps(p.o[a], p.inv[a]);
     }
     p.tmin = _mm256_blendv_ps(zero, tmin, use);
     p.t = _mm256_blendv_ps(_mm256_set1_ps(-kInf), tmax, use);

@@ -10,7 +10,7 @@
 //
 // Per ray, every slab and triangle test runs the operations of the one-ray code in the same
 // order (the near plane of the one-ray test is the min of the two plane distances here, the
-// far one the max: a fused multiply-add rounds monotonically too), and a triangle replaces the best hit by
+// far one the max: rounding is monotone), and a triangle replaces the best hit by
 // nearer_by_prim, an order-independent rule: the packet returns bitwise the hits of the one-ray
 // traversal.
 #pragma once
@@ -24,7 +24,7 @@ constexpr int kPacketLanes = 8;
 constexpr int kPacketMinRays = 3;
 
 struct Packet8 {
-    __m256 o[3], d[3], inv[3], oi[3], tmin;  // oi = o * inv (the fast slab test's fused form)
+    __m256 o[3], d[3], inv[3], tmin;
     __m256 t, u, v;  // best hit so far (t = the ray's tmax while none)
     __m256i prim;    // -1 while none
 };
@@ -124,8 +124,8 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
             for (int k = 0; k < kWide8Width && n.child[k] >= 0; ++k) {
                 __m256 lo_t[3], hi_t[3];
                 for (int a = 0; a < 3; ++a) {
-                    const __m256 t0 = _mm256_fmsub_ps(_mm256_set1_ps(n.lo[a][k]), p.inv[a], p.oi[a]);
-                    const __m256 t1 = _mm256_fmsub_ps(_mm256_set1_ps(n.hi[a][k]), p.inv[a], p.oi[a]);
+                    const __m256 t0 = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.lo[a][k]), p.o[a]), p.inv[a]);
+                    const __m256 t1 = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.hi[a][k]), p.o[a]), p.inv[a]);
                     lo_t[a] = _mm256_min_ps(t0, t1);
                     hi_t[a] = _mm256_max_ps(t0, t1);
                 }
