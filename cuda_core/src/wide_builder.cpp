@@ -100,24 +100,22 @@ private:
     Tree& out_;
 };
 
+// binary_per_wide: binary nodes per wide node, for the reservation (an estimate); triangle
+// blocks: the full ones plus at most one partly filled block per leaf.
+template <class Tree, class NodeT, int Width>
+Tree collapse(const BuiltTree& tree, size_t binary_per_wide) {
+    Tree out;
+    if (tree.nodes.empty()) return out;
+    out.nodes.reserve(tree.nodes.size() / binary_per_wide + 1);
+    out.blocks.reserve(tree.leaf_count + tree.prim_ids.size() / kWideWidth + 1);
+    Collapser<Tree, NodeT, Width>(tree, out).emit(0);
+    return out;
+}
+
 }  // namespace
 
-WideTree collapse_to_wide(const BuiltTree& tree) {
-    WideTree out;
-    if (tree.nodes.empty()) return out;
-    out.nodes.reserve(tree.nodes.size() / 2 + 1);
-    out.blocks.reserve(tree.leaf_count + tree.prim_ids.size() / kWideWidth + 1);
-    Collapser<WideTree, WideNode, kWideWidth>(tree, out).emit(0);
-    return out;
-}
+WideTree collapse_to_wide(const BuiltTree& tree) { return collapse<WideTree, WideNode, kWideWidth>(tree, 2); }
 
-Wide8Tree collapse_to_wide8(const BuiltTree& tree) {
-    Wide8Tree out;
-    if (tree.nodes.empty()) return out;
-    out.nodes.reserve(tree.nodes.size() / 6 + 1);
-    out.blocks.reserve(tree.leaf_count + tree.prim_ids.size() / kWideWidth + 1);
-    Collapser<Wide8Tree, Node8, kWide8Width>(tree, out).emit(0);
-    return out;
-}
+Wide8Tree collapse_to_wide8(const BuiltTree& tree) { return collapse<Wide8Tree, Node8, kWide8Width>(tree, 6); }
 
 }  // namespace bbh

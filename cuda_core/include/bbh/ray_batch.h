@@ -34,6 +34,7 @@ struct HitBatch {
     int32_t* prim = nullptr;
     uint32_t* box_tests = nullptr;  // optional per-ray counters (null: not written)
     uint32_t* tri_tests = nullptr;
+    BBH_HD void write_miss(int64_t i) const { t[i] = kInf; u[i] = 0.0f; v[i] = 0.0f; prim[i] = -1; }
 };
 
 // Totals a batch adds up; 64-bit so that ten million rays do not overflow.
@@ -106,7 +107,7 @@ template <Traversal T, bool AnyHit, class Isect, class Counter>
 BBH_HD void trace_batch_item(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t i,
                              Counter& counter) {
     if (!rays.is_active(i)) {
-        out.t[i] = kInf; out.u[i] = 0.0f; out.v[i] = 0.0f; out.prim[i] = -1;
+        out.write_miss(i);
         return;
     }
     const Hit h = trace_one<T, AnyHit, Isect>(bvh, rays.origin(i), rays.direction(i), rays.t_min(i),

@@ -139,6 +139,11 @@ BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float 
 // eight triangles against one ray (intersect_block_pair_fast), or one triangle against eight
 // rays (the packets of wide8_packet.h). The operations and their order are those of
 // intersect_moller_trumbore, so each pair rounds exactly as there.
+// Lanes whose value is finite (not NaN, not +-inf), as is_finite.
+inline __m256 finite_lanes(__m256 x) {
+    return _mm256_cmp_ps(_mm256_sub_ps(x, x), _mm256_setzero_ps(), _CMP_EQ_OQ);
+}
+
 struct MollerTrumbore8 {
     __m256 det, u, v, t;
 };
@@ -172,10 +177,12 @@ template <bool AnyHit>
 BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best) {
     auto ld = [&](int v, int a) { return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])),
                                                               _mm_load_ps(b1.p[v][a]), 1); };
-    const __m256 p0x = ld(0, 0), p0y = ld(0, 1), p0z = ld(0, 2);
-    const __m256 e1x = _mm256_sub_ps(ld(1, 0), p0x), e1y = _mm256_sub_ps(ld(1, 1), p0y), e1z = _mm256_sub_ps(ld(1, 2), p0z);
-    const __m256 e2x = _mm256_sub_ps(ld(2, 0), p0x), e2y = _mm256_sub_ps(ld(2, 1), p0y), e2z = _mm256_sub_ps(ld(2, 2), p0z);
-    const __m256 e1[3] = {e1x, e1y, e1z}, e2[3] = {e2x, e2y, e2z}, p0[3] = {p0x, p0y, p0z};
+    __m256 p0[3], e1[3], e2[3];
+    for (int a = 0; a < 3; ++a) {
+        p0[a] = ld(0, a);
+        e1[a] = _mm256_sub_ps(ld(1, a), p0[a]);
+        e2[a] = _mm256_sub_ps(ld(2, a), p0[a]);
+    }
     const __m256 d[3] = {_mm256_set1_ps(r.d.x), _mm256_set1_ps(r.d.y), _mm256_set1_ps(r.d.z)};
     const __m256 o[3] = {_mm256_set1_ps(r.o.x), _mm256_set1_ps(r.o.y), _mm256_set1_ps(r.o.z)};
     const MollerTrumbore8 m = moller_trumbore8(p0, e1, e2, d, o);
@@ -266,10 +273,9 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
     const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(sz, A[kz])), tb = _mm256_mul_ps(e1, _mm256_mul_ps(sz, B[kz])),
                  tc = _mm256_mul_ps(e2, _mm256_mul_ps(sz, C[kz]));
     const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
-    auto finite = [&](__m256 x) { return _mm256_cmp_ps(_mm256_sub_ps(x, x), zero, _CMP_EQ_OQ); };
     const __m256 decided = _mm256_and_ps(
-        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite(tscaled))),
-        _mm256_and_ps(finite(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
+        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
+        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
                                                  _CMP_GT_OQ)));
     // Range check against the incoming best.t (a lane that fails it fails any nearer limit).
     const __m256 tmin_det = _mm256_mul_ps(_mm256_set1_ps(w.tmin), det);
@@ -358,10 +364,8 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
 // the pushed run sorted in place. Any-hit queries skip the ordering.
 //
 // The traversal is a resumable walk: step() visits one node or one leaf. traverse_wide8 runs
-// one walk to its end; trace_wide8_interleaved (wide8_stream.h) keeps several rays' walks in
-// flight and steps them in turn, so that the out-of-order core overlaps one ray's dependent
-// chain of loads, slab tests and triangle tests with another's. Both run the same steps on
-// the same state: hits and counters do not depend on the interleaving.
+// one walk from the root to its end; the packet traversal (wide8_packet.h) starts one at the
+// subtree where a ray leaves its packet, seeded with the ray's best hit so far.
 struct Wide8Entry {
     int32_t child;
     uint32_t tris;

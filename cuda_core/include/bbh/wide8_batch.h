@@ -25,10 +25,6 @@ inline __m256 pow2_lanes(__m256i k) {  // pow2f of each lane: 2^k built from its
     return _mm256_castsi256_ps(_mm256_slli_epi32(_mm256_add_epi32(k, _mm256_set1_epi32(127)), 23));
 }
 
-inline __m256 finite_lanes(__m256 x) {
-    return _mm256_cmp_ps(_mm256_sub_ps(x, x), _mm256_setzero_ps(), _CMP_EQ_OQ);
-}
-
 // ray_is_valid on eight lanes.
 inline __m256 valid_lanes(const __m256* o, const __m256* d, __m256 tmin, __m256 tmax) {
     const __m256 zero = _mm256_setzero_ps();
@@ -151,9 +147,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             uint64_t bytes;  // Embree's packets often have few lanes on: skip groups with none
             __builtin_memcpy(&bytes, rays.active + first, sizeof bytes);
             if (bytes == 0) {
-                for (int64_t i = first; i < first + count; ++i) {
-                    out.t[i] = kInf; out.u[i] = 0.0f; out.v[i] = 0.0f; out.prim[i] = -1;
-                }
+                for (int64_t i = first; i < first + count; ++i) out.write_miss(i);
                 totals.rays += uint64_t(count);
                 continue;
             }
@@ -173,14 +167,14 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         for (int k = 0; k < kPacketLanes; ++k)
             r[k] = Ray{{o[0][k], o[1][k], o[2][k]}, {d[0][k], d[1][k], d[2][k]}, {inv[0][k], inv[1][k], inv[2][k]},
                        tmin[k], tmax[k]};
-        bool coherent = __builtin_popcount(lanes) >= kPacketMinRays;
+        bool same_octant = true;
         for (int a = 0; a < 3; ++a) {
             const uint32_t neg = uint32_t(_mm256_movemask_ps(p.d[a])) & lanes;
-            coherent = coherent && (neg == 0 || neg == lanes);
+            same_octant = same_octant && (neg == 0 || neg == lanes);
         }
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
-        if (kPackets && (coherent || (small_tree && __builtin_popcount(lanes) >= kPacketMinRays))) {
+        if (kPackets && __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree)) {
             traverse_wide8_packet<AnyHit>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);

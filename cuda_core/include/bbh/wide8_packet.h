@@ -47,12 +47,12 @@ inline float hmin(__m256 x) {
 // Moller-Trumbore of one triangle (lane k of block b) against every ray of the packet, in the
 // operations of intersect_block_pair_fast; rays in `lanes` that hit nearer take the hit.
 inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m256 lanes) {
-    const __m256 p0x = _mm256_set1_ps(b.p[0][0][k]), p0y = _mm256_set1_ps(b.p[0][1][k]), p0z = _mm256_set1_ps(b.p[0][2][k]);
-    const __m256 e1x = _mm256_sub_ps(_mm256_set1_ps(b.p[1][0][k]), p0x), e1y = _mm256_sub_ps(_mm256_set1_ps(b.p[1][1][k]), p0y),
-                 e1z = _mm256_sub_ps(_mm256_set1_ps(b.p[1][2][k]), p0z);
-    const __m256 e2x = _mm256_sub_ps(_mm256_set1_ps(b.p[2][0][k]), p0x), e2y = _mm256_sub_ps(_mm256_set1_ps(b.p[2][1][k]), p0y),
-                 e2z = _mm256_sub_ps(_mm256_set1_ps(b.p[2][2][k]), p0z);
-    const __m256 p0[3] = {p0x, p0y, p0z}, e1[3] = {e1x, e1y, e1z}, e2[3] = {e2x, e2y, e2z};
+    __m256 p0[3], e1[3], e2[3];
+    for (int a = 0; a < 3; ++a) {
+        p0[a] = _mm256_set1_ps(b.p[0][a][k]);
+        e1[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[1][a][k]), p0[a]);
+        e2[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[2][a][k]), p0[a]);
+    }
     const MollerTrumbore8 m = moller_trumbore8(p0, e1, e2, p.d, p.o);
     const __m256 det = m.det, u = m.u, v = m.v, t = m.t;
     const __m256 zero = _mm256_setzero_ps(), one = _mm256_set1_ps(1.0f);
