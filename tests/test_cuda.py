@@ -112,6 +112,7 @@ def test_drjit_result_buffers_are_fresh_and_written_in_place(ico):
     t, u, w = (adapter.empty(len(o), "f32") for _ in range(3))
     prim, box, tri = adapter.empty(len(o), "i32"), adapter.empty(len(o), "u32"), adapter.empty(len(o), "u32")
     buffers = [t, u, w, prim, box, tri]
+    assert len({b.index for b in buffers}) == len(buffers)  # distinct variables before any export
     pointers = {np.from_dlpack(b).ctypes.data for b in buffers}
     assert len(pointers) == len(buffers)
     tid = bbh.TRAVERSALS["dirheur"]

@@ -21,6 +21,7 @@ from collections.abc import Mapping
 
 from . import _core
 from .arrays import is_drjit, on_cuda_device, split_range
+from .hit_arrays import drjit_empty
 from .hits import Hits
 from .names import traversal_id
 
@@ -56,7 +57,7 @@ def _library(a) -> str:
 
 
 class _DrJit:
-    """Dr.Jit CUDA arrays. Results are fresh, evaluated buffers (dr.empty + dr.eval) that the
+    """Dr.Jit CUDA arrays. Results are fresh buffers of their own (hit_arrays.drjit_empty) that the
     kernel fills in place, of the variant's own types (Float, Int32, UInt32)."""
 
     name = "drjit"
@@ -95,10 +96,9 @@ class _DrJit:
         return x
 
     def empty(self, n, kind):
-        dr = self.dr
-        a = dr.empty({"f32": self.Float, "i32": self.Int32, "u32": self.UInt32, "u64": self.UInt64}[kind], n)
-        dr.eval(a)  # a buffer of its own, allocated in stream order on Dr.Jit's stream
-        return a
+        # The host path's helper: each array its own buffer from the start (dr.empty + dr.eval
+        # leaves one undefined variable that arrays of one size and type share until exported).
+        return drjit_empty({"f32": self.Float, "i32": self.Int32, "u32": self.UInt32, "u64": self.UInt64}[kind], n)
 
     def stream(self, sample):
         return _drjit_cuda_stream()
