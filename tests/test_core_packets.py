@@ -155,3 +155,37 @@ def test_packets_can_be_turned_off_from_the_environment():
     out = subprocess.run([sys.executable, "-c", code], env={**__import__("os").environ, "BBH_PACKETS": "0"},
                          capture_output=True, text=True, check=True).stdout.strip()
     assert out == "False"
+
+
+@pytest.mark.parametrize("mesh", MESHES)
+@pytest.mark.parametrize("any_hit", [False, True])
+def test_robust_packets_match_the_robust_one_ray_path(mesh, any_hit, restore_isa):
+    """Robust mode's packets (the watertight test across eight rays, pairs it cannot decide in
+    double, the conservative slab test) decide every ray-triangle pair as the robust one-ray
+    walk does: with packets off (and in counting mode, which never takes them) the hits are
+    the same. Camera rays (coherent: packets on every mesh) and, on the one-node icosahedron,
+    the article's rays, plus rays along the axes (zero direction components)."""
+    from bbh.core import set_packets
+
+    v, f = mesh_arrays(mesh)
+    o, d = camera_rays(v)
+    if mesh == "ico":
+        oa, da = mesh_rays(mesh)
+        axis = np.zeros((48, 3), np.float32)
+        axis[np.arange(48), np.arange(48) % 3] = np.where(np.arange(48) % 2, 1.0, -1.0)
+        oc = v.mean(axis=0) - 3.0 * axis * float(np.ptp(v, axis=0).max()) + 0.01 * np.arange(48)[:, None] % 0.07
+        o, d = np.concatenate([o, oa, oc.astype(np.float32)]), np.concatenate([d, da, axis])
+    bvh = bbh.BBH(v, f, builder="sah")
+    before = set_packets(False)
+    try:
+        one_ray = bvh.trace(o, d, traversal="wide8", robust=True, any_hit=any_hit)
+    finally:
+        set_packets(before)
+    assert one_ray.hit.mean() > 0.2
+    for name in supported_isas():
+        set_isa(name)
+        got = bvh.trace(o, d, traversal="wide8", robust=True, any_hit=any_hit)
+        if any_hit:  # which hit a shadow ray reports depends on the order; whether it hits does not
+            np.testing.assert_array_equal(got.hit, one_ray.hit, err_msg=f"{mesh}/{name}")
+        else:
+            assert_bitwise(got, one_ray, f"{mesh}/{name}/robust")

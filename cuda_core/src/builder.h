@@ -20,7 +20,8 @@ struct BuildParams {
                                      // sah: largest leaf the cost model may choose
     uint32_t max_depth = kMaxDepth;  // levels; a leaf is forced at the last one
     uint32_t sah_bins = 16;
-    float sah_traversal_cost = 4.0f;  // cost of one node visit relative to one triangle test
+    float sah_traversal_cost = 8.0f;  // cost of one node visit relative to one triangle test
+                                      // (bbh.core.DEFAULT_SAH_TRAVERSAL_COST: why 8)
     int threads = 0;                  // 0: BBH_BUILD_THREADS or every hardware thread; the tree
                                       // is the same whatever the count
 };

@@ -21,10 +21,11 @@ MAX_SAH_BINS = 1024
 MAX_LEAF_SIZE = 2**31 - 1
 
 # median 1: the article's baseline counts (bench --table). sah: leaves of up to 8 and a node
-# visit priced at 4 triangle tests, because the wide traversal tests four triangles in one SIMD
-# step; the fastest of leaf sizes 2-16 x costs 0.5-8 on all three meshes (README).
+# visit priced at 8 triangle tests, because the 8-wide traversal (the scenes' default) tests
+# eight triangles, or a node's eight boxes, in one SIMD step; measured against 2, 4 and 12
+# (README, "Defaults").
 DEFAULT_LEAF_SIZE = {"median": 1, "sah": 8}
-DEFAULT_SAH_TRAVERSAL_COST = 4.0
+DEFAULT_SAH_TRAVERSAL_COST = 8.0
 
 
 class BBH:

@@ -179,6 +179,9 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
     return found;
 }
 
+// The watertight test on a block's triangles in lane order; TieByPrim as intersect_block_fast
+// (the 8-wide walks: ties at equal t go to the lower triangle index, see tie_limit).
+template <bool TieByPrim = false>
 BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>& w, Hit& best) {
     int found = -1;
     for (int k = 0; k < kWideWidth; ++k) {
@@ -187,7 +190,9 @@ BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>&
         const Vec3 p1{b.p[1][0][k], b.p[1][1][k], b.p[1][2][k]};
         const Vec3 p2{b.p[2][0][k], b.p[2][1][k], b.p[2][2][k]};
         float t, u, v;
-        if (intersect_watertight<float>(w, p0, p1, p2, best.t, t, u, v)) {
+        if (!TieByPrim ? intersect_watertight<float>(w, p0, p1, p2, best.t, t, u, v)
+                       : intersect_watertight<float>(w, p0, p1, p2, tie_limit(best.t), t, u, v) &&
+                             nearer_by_prim(t, b.prim[k], best)) {
             best.t = t; best.u = u; best.v = v; best.prim = b.prim[k];
             found = k;
         }

@@ -172,9 +172,11 @@ inline MollerTrumbore8 moller_trumbore8(const __m256 p0[3], const __m256 e1[3], 
 // Moller-Trumbore on two 4-wide blocks (eight triangles) in one AVX step: the operations of
 // intersect_block_fast in the same order, so each triangle rounds exactly as there; ties go to
 // the lower triangle index (nearer_by_prim). An any-hit query takes a hit of the first block if
-// it has one, as two intersect_block_fast calls would.
+// it has one, as two intersect_block_fast calls would. lanes masks the triangles tested (0x0F:
+// b0's only, b1 then being b0 again).
 template <bool AnyHit>
-BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best) {
+BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best,
+                                     uint32_t lanes = 0xFFu) {
     auto ld = [&](int v, int a) { return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])),
                                                               _mm_load_ps(b1.p[v][a]), 1); };
     __m256 p0[3], e1[3], e2[3];
@@ -198,6 +200,7 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
     // padding lanes have prim = -1: the sign bit
     mask &= ~(uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b0.prim)))) |
               uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b1.prim)))) << 4);
+    mask &= lanes;
     if (!mask) return -1;
     if (AnyHit && (mask & 0xFu)) mask &= 0xFu;
     alignas(32) float tt[8], uu[8], vv[8];
@@ -219,8 +222,10 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
 // decided/undecided split) runs in SIMD with the operations of intersect_robust in the same
 // order. Lanes that the float part cannot decide are handed to intersect_robust itself (its
 // double fallback). The lanes that pass against the incoming best.t are then accepted in lane
-// order against the running best.t, exactly as intersect_block_robust's loop does, so hits
-// are bitwise those of the scalar path. AnyHit stops after the first block with a hit.
+// order against the running best.t, exactly as intersect_block_robust<true>'s loop does (ties
+// at equal t to the lower triangle index: tie_limit, nearer_by_prim), so hits are bitwise
+// those of the scalar path and do not depend on the visiting order. AnyHit stops after the
+// first block with a hit.
 template <bool AnyHit>
 BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, const WatertightRay<float>& w,
                                        Hit& best) {
@@ -279,7 +284,7 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
                                                  _CMP_GT_OQ)));
     // Range check against the incoming best.t (a lane that fails it fails any nearer limit).
     const __m256 tmin_det = _mm256_mul_ps(_mm256_set1_ps(w.tmin), det);
-    const __m256 tmax_det = _mm256_mul_ps(_mm256_set1_ps(best.t), det);
+    const __m256 tmax_det = _mm256_mul_ps(_mm256_set1_ps(tie_limit(best.t)), det);
     const __m256 in_neg = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_GT_OQ));
     const __m256 in_pos = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_GT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_LT_OQ));
     const __m256 in_range = _mm256_blendv_ps(in_pos, in_neg, _mm256_cmp_ps(det, zero, _CMP_LT_OQ));
@@ -300,8 +305,9 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
         const TriBlock& blk = k < 4 ? b0 : hi_block;
         const int j = k & 3;
         float t, u, v;
+        const float tmax = tie_limit(best.t);
         if (dec >> k & 1) {
-            const float d = det_a[k], ts = ts_a[k], tmax = best.t;
+            const float d = det_a[k], ts = ts_a[k];
             if (d < 0 ? !(ts < w.tmin * d && ts > tmax * d) : !(ts > w.tmin * d && ts < tmax * d)) continue;
             const float inv_det = 1.0f / d;
             t = ts * inv_det; u = e1_a[k] * inv_det; v = e2_a[k] * inv_det;
@@ -309,8 +315,9 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
             const Vec3 q0{blk.p[0][0][j], blk.p[0][1][j], blk.p[0][2][j]};
             const Vec3 q1{blk.p[1][0][j], blk.p[1][1][j], blk.p[1][2][j]};
             const Vec3 q2{blk.p[2][0][j], blk.p[2][1][j], blk.p[2][2][j]};
-            if (!intersect_robust(w, q0, q1, q2, best.t, t, u, v)) continue;
+            if (!intersect_robust(w, q0, q1, q2, tmax, t, u, v)) continue;
         }
+        if (!nearer_by_prim(t, blk.prim[j], best)) continue;
         best.t = t; best.u = u; best.v = v; best.prim = blk.prim[j];
         found = k;
     }
@@ -340,6 +347,11 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
     uint32_t i = 0;
 #if BBH_AVX2
     if constexpr (!Isect::conservative_boxes) {
+        if (blocks <= 2) {  // every leaf of up to eight triangles: one AVX step, no branch on its size
+            const bool two = blocks == 2;
+            return intersect_block_pair_fast<AnyHit>(b[0], b[two ? 1 : 0], ray, best, two ? 0xFFu : 0x0Fu) >= 0 &&
+                   AnyHit;
+        }
         for (; i + 1 < blocks; i += 2)
             if (intersect_block_pair_fast<AnyHit>(b[i], b[i + 1], ray, best) >= 0 && AnyHit) return true;
     } else {
@@ -351,27 +363,68 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
 #endif
     for (; i < blocks; ++i) {
         int found;
-        if constexpr (Isect::conservative_boxes) found = intersect_block_robust(b[i], rd, best);
+        if constexpr (Isect::conservative_boxes) found = intersect_block_robust<true>(b[i], rd, best);
         else found = intersect_block_fast<true>(b[i], ray, best);
         if (AnyHit && found >= 0) return true;
     }
     return false;
 }
 
+// Three or more hit children are pushed far-first by one sort of integer keys: the entry
+// distance's bits made monotone as a signed integer, the low three bits replaced by the slot.
+// Keys are distinct, so their order is one order on every target; near-equal distances (within
+// eight units in the last place) fall back to slot order, which only changes the visiting order,
+// not the hit (ties go by triangle index, nearer_by_prim). Misses get a key below any hit's.
+BBH_HD int32_t far_first_key(float dist, int slot) {
+#if defined(__CUDA_ARCH__)
+    int32_t bits = __float_as_int(dist);
+#else
+    int32_t bits;
+    __builtin_memcpy(&bits, &dist, sizeof bits);
+#endif
+    bits ^= int32_t(uint32_t(bits >> 31) >> 1);  // negative floats: flip the magnitude bits
+    return (bits & ~7) | slot;
+}
+
+#if BBH_AVX2
+// One layer of a sorting network: each lane meets its partner lane; the lower lane of each
+// pair (a bit of KeepMax) keeps the larger key.
+template <int KeepMax>
+inline __m256i sort_layer(__m256i key, __m256i partner) {
+    return _mm256_blend_epi32(_mm256_min_epi32(key, partner), _mm256_max_epi32(key, partner), KeepMax);
+}
+
+// The slots of a node's hit children (mask) sorted by far_first_key, largest first, in lanes
+// 0..popcount(mask)-1: the 19-comparator sorting network for eight keys, six layers of a
+// shuffle, a min, a max and a blend each, branch-free (the branches of an insertion sort
+// mispredict on incoherent rays).
+inline __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
+    const __m256i slot = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    __m256i bits = _mm256_castps_si256(dist);
+    bits = _mm256_xor_si256(bits, _mm256_srli_epi32(_mm256_srai_epi32(bits, 31), 1));
+    const __m256i hit_key = _mm256_or_si256(_mm256_andnot_si256(_mm256_set1_epi32(7), bits), slot);
+    const __m256i hit = _mm256_cmpgt_epi32(
+        _mm256_and_si256(_mm256_set1_epi32(int32_t(mask)), _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128)),
+        _mm256_setzero_si256());
+    __m256i key = _mm256_blendv_epi8(_mm256_or_si256(_mm256_set1_epi32(INT32_MIN), slot), hit_key, hit);
+    key = sort_layer<0x33>(key, _mm256_shuffle_epi32(key, _MM_SHUFFLE(1, 0, 3, 2)));  // (0,2)(1,3)(4,6)(5,7)
+    key = sort_layer<0x0F>(key, _mm256_permute2x128_si256(key, key, 1));             // (0,4)(1,5)(2,6)(3,7)
+    key = sort_layer<0x55>(key, _mm256_shuffle_epi32(key, _MM_SHUFFLE(2, 3, 0, 1)));  // (0,1)(2,3)(4,5)(6,7)
+    key = sort_layer<0x0C>(key, _mm256_permutevar8x32_epi32(key, _mm256_setr_epi32(0, 1, 4, 5, 2, 3, 6, 7)));
+    key = sort_layer<0x0A>(key, _mm256_permutevar8x32_epi32(key, _mm256_setr_epi32(0, 4, 2, 6, 1, 5, 3, 7)));
+    key = sort_layer<0x2A>(key, _mm256_permutevar8x32_epi32(key, _mm256_setr_epi32(0, 2, 1, 4, 3, 6, 5, 7)));
+    return _mm256_and_si256(key, _mm256_set1_epi32(7));
+}
+#endif
+
 // Ordered traversal of the 8-wide tree, as traverse_wide: the nearest hit child is entered at
 // once and the others pushed far-first; popped entries farther than the best hit are dropped.
-// One and two hit children (most nodes) take a compare or two; three or more are pushed and
-// the pushed run sorted in place. Any-hit queries skip the ordering.
+// One and two hit children (most nodes) take a compare or two; three or more are sorted by
+// far_first_key. Any-hit queries skip the ordering.
 //
 // The traversal is a resumable walk: step() visits one node or one leaf. traverse_wide8 runs
 // one walk from the root to its end; the packet traversal (wide8_packet.h) starts one at the
 // subtree where a ray leaves its packet, seeded with the ray's best hit so far.
-struct Wide8Entry {
-    int32_t child;
-    uint32_t tris;
-    float t;
-};
-
 template <bool AnyHit, class Isect, class Counter>
 struct Wide8Walk {
     Box8Ray br;
@@ -382,7 +435,11 @@ struct Wide8Walk {
     int32_t child;
     uint32_t tris;
     int sp;
-    Wide8Entry stack[kWide8Stack];
+    // The stack as three arrays, so that a sorted node pushes with three vector stores (all
+    // eight lanes: hence the slack).
+    alignas(32) int32_t stack_child[kWide8Stack + kWide8Width];
+    alignas(32) uint32_t stack_tris[kWide8Stack + kWide8Width];
+    alignas(32) float stack_t[kWide8Stack + kWide8Width];
 
     // Starts at the root; best.t is the ray's tmax. False when there is nothing to walk.
     BBH_HD bool start(const Wide8View& w, const Ray& r, const typename Isect::RayData& data) {
@@ -408,10 +465,10 @@ struct Wide8Walk {
         for (;;) {
             if (sp == 0) return false;
             --sp;
-            if (stack[sp].t <= best.t) break;
+            if (stack_t[sp] <= best.t) break;
         }
-        child = stack[sp].child;
-        tris = stack[sp].tris;
+        child = stack_child[sp];
+        tris = stack_tris[sp];
         return true;
     }
 
@@ -420,49 +477,59 @@ private:
     BBH_HD bool enter_node(const Wide8View& w) {
         const Node8& n = w.nodes[child];
         alignas(32) float dist[kWide8Width];
-        uint32_t mask = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);
+        const uint32_t hits = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);
         if constexpr (Counter::enabled)
             for (int k = 0; k < kWide8Width; ++k) if (n.child[k] >= 0) counter.record_box_test();
-        if (mask == 0) return false;
+        if (hits == 0) return false;
 #if BBH_AVX2
         // Incoherent rays miss the caches on most nodes: fetch every hit child's node (or
         // first triangle blocks) now, so that it arrives while this node is sorted and, for
         // the pushed ones, long before they are popped.
-        for (uint32_t m = w.prefetch ? mask : 0u; m; m &= m - 1) prefetch_child(w, n, lowest_bit(m));
+        for (uint32_t m = w.prefetch ? hits : 0u; m; m &= m - 1) prefetch_child(w, n, lowest_bit(m));
 #endif
-        const int k0 = lowest_bit(mask);
-        mask &= mask - 1;
-        if (mask == 0) {  // one hit child
+        const int k0 = lowest_bit(hits);
+        const uint32_t rest = hits & (hits - 1);
+        if (rest == 0) {  // one hit child
             go(n, k0);
             return true;
         }
         if constexpr (AnyHit) {
-            for (; mask; mask &= mask - 1) push(n, lowest_bit(mask), dist);
+            for (uint32_t m = rest; m; m &= m - 1) push(n, lowest_bit(m), dist[lowest_bit(m)]);
             go(n, k0);
             return true;
         }
-        const int k1 = lowest_bit(mask);
-        mask &= mask - 1;
-        if (mask == 0) {  // two: enter the nearer, push the farther
+        if ((rest & (rest - 1)) == 0) {  // two: enter the nearer, push the farther
+            const int k1 = lowest_bit(rest);
             const bool first = dist[k0] <= dist[k1];
-            push(n, first ? k1 : k0, dist);
+            push(n, first ? k1 : k0, dist[first ? k1 : k0]);
             go(n, first ? k0 : k1);
             return true;
         }
-        // Three or more: push all, sort the pushed run far-first, enter its last (nearest).
-        const int base = sp;
-        push(n, k0, dist);
-        push(n, k1, dist);
-        for (; mask; mask &= mask - 1) push(n, lowest_bit(mask), dist);
-        for (int i = base + 1; i < sp; ++i) {
-            const Wide8Entry e = stack[i];
-            int j = i;
-            while (j > base && stack[j - 1].t < e.t) { stack[j] = stack[j - 1]; --j; }
-            stack[j] = e;
+        // Three or more: push all far-first, enter the last pushed (nearest).
+#if BBH_AVX2
+        const __m256 vdist = _mm256_load_ps(dist);
+        const __m256i slots = sort_slots_far_first(vdist, hits);
+        auto lanes = [](const void* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); };
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_child + sp), _mm256_permutevar8x32_epi32(lanes(n.child), slots));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
+                            _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
+        _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(vdist, slots));
+        sp += __builtin_popcount(hits);
+#else
+        int32_t keys[kWide8Width];
+        int count = 0;
+        for (uint32_t m = hits; m; m &= m - 1) {  // insertion sort, largest key first
+            const int k = lowest_bit(m);
+            const int32_t key = far_first_key(dist[k], k);
+            int j = count++;
+            for (; j > 0 && keys[j - 1] < key; --j) keys[j] = keys[j - 1];
+            keys[j] = key;
         }
+        for (int i = 0; i < count; ++i) push(n, keys[i] & 7, dist[keys[i] & 7]);
+#endif
         --sp;
-        child = stack[sp].child;
-        tris = stack[sp].tris;
+        child = stack_child[sp];
+        tris = stack_tris[sp];
         return true;
     }
 
@@ -470,10 +537,12 @@ private:
         child = n.child[k];
         tris = n.leaf_tris[k];
     }
-    BBH_HD void push(const Node8& n, int k, const float* dist) {
-        stack[sp++] = Wide8Entry{n.child[k], n.leaf_tris[k], dist[k]};
+    BBH_HD void push(const Node8& n, int k, float t) {
+        stack_child[sp] = n.child[k];
+        stack_tris[sp] = n.leaf_tris[k];
+        stack_t[sp] = t;
+        ++sp;
     }
-
 };
 
 template <bool AnyHit, class Isect, class Counter>

@@ -1,6 +1,7 @@
-// The CPU batch loop of the 8-wide traversal in production mode (fast tests, no counters;
-// closest or any hit): groups of eight rays that head the same way go through the packet traversal
-// (wide8_packet.h), other rays one by one. Host code for the AVX2 and AVX-512 builds.
+// The CPU batch loop of the 8-wide traversal in production mode (fast or robust tests, no
+// counters; closest or any hit): groups of eight rays that head the same way go through the
+// packet traversal (wide8_packet.h), other rays one by one. Host code for the AVX2 and AVX-512
+// builds.
 //
 // Packets pay where a group's rays visit the same nodes: coherent camera rays trace about twice
 // as fast, and the icosahedron's one-node tree 1.6x for any rays, while for the article's
@@ -123,12 +124,9 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
 
 }  // namespace detail
 
-// Robust mode (Isect = RobustIntersector) has no packet traversal yet: its rays only share the
-// packet's set-up and then walk one by one.
 template <bool AnyHit, class Isect>
 void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
                        CounterTotals& totals) {
-    constexpr bool kPackets = !Isect::conservative_boxes;
     using namespace detail;
     const Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
     const bool small_tree = w.node_count <= kPacketTreeNodes;
@@ -174,8 +172,8 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         }
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
-        if (kPackets && __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree)) {
-            traverse_wide8_packet<AnyHit>(w, r, lanes, p);
+        if (__builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree)) {
+            traverse_wide8_packet<AnyHit, Isect>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
         } else {

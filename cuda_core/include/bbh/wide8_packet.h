@@ -12,7 +12,8 @@
 // order (the near plane of the one-ray test is the min of the two plane distances here, the
 // far one the max: rounding is monotone), and a triangle replaces the best hit by
 // nearer_by_prim, an order-independent rule: the packet returns bitwise the hits of the one-ray
-// traversal.
+// traversal. Robust mode (Isect = RobustIntersector) runs the same walk with the conservative
+// slab test and intersect_packet_triangle_robust, and returns the robust one-ray walk's hits.
 #pragma once
 #include "wide8.h"
 
@@ -45,7 +46,9 @@ inline float hmin(__m256 x) {
 }
 
 // Moller-Trumbore of one triangle (lane k of block b) against every ray of the packet, in the
-// operations of intersect_block_pair_fast; rays in `lanes` that hit nearer take the hit.
+// operations of intersect_block_pair_fast; rays in `lanes` that hit nearer take the hit. No
+// early exit when no ray hits: that branch mispredicts on incoherent rays and cost more than
+// the blends it skips (the icosahedron's packets: a third of their time).
 inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m256 lanes) {
     __m256 p0[3], e1[3], e2[3];
     for (int a = 0; a < 3; ++a) {
@@ -66,11 +69,147 @@ inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m2
     const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t, p.t, _CMP_EQ_OQ),
                                      _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
     ok = _mm256_and_ps(ok, _mm256_or_ps(_mm256_cmp_ps(t, p.t, _CMP_LT_OQ), tie));
-    if (_mm256_testz_ps(ok, ok)) return;
     p.t = _mm256_blendv_ps(p.t, t, ok);
     p.u = _mm256_blendv_ps(p.u, u, ok);
     p.v = _mm256_blendv_ps(p.v, v, ok);
     p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(prim), ok));
+}
+
+// The watertight test's per-ray constants for a packet: shears and axis permutations as lanes
+// (a permuted axis k is picked by two masks, k == 0 and k == 1), computed as
+// make_watertight_ray computes them lane by lane (the same comparisons, the same divisions).
+struct WatertightPacket {
+    __m256 sx, sy, sz;
+    __m256 kx_is[2], ky_is[2], kz_is[2];
+};
+
+inline __m256 permuted(const __m256 is[2], const __m256 V[3]);
+
+inline WatertightPacket make_watertight_packet(const Packet8& p) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    const __m256 ax = _mm256_andnot_ps(sign, p.d[0]), ay = _mm256_andnot_ps(sign, p.d[1]),
+                 az = _mm256_andnot_ps(sign, p.d[2]);
+    const __m256 x_over_y = _mm256_cmp_ps(ax, ay, _CMP_GT_OQ);
+    const __m256 kz0 = _mm256_and_ps(x_over_y, _mm256_cmp_ps(ax, az, _CMP_GT_OQ));
+    const __m256 kz1 = _mm256_andnot_ps(x_over_y, _mm256_cmp_ps(ay, az, _CMP_GT_OQ));
+    const __m256 kz2 = _mm256_andnot_ps(_mm256_or_ps(kz0, kz1), _mm256_castsi256_ps(_mm256_set1_epi32(-1)));
+    WatertightPacket wp;
+    wp.kz_is[0] = kz0;
+    wp.kz_is[1] = kz1;
+    const __m256 dz = permuted(wp.kz_is, p.d);
+    // kz = 0, 1, 2 gives (kx, ky) = (1, 2), (2, 0), (0, 1); swapped where d[kz] < 0 (the winding)
+    const __m256 neg = _mm256_cmp_ps(dz, _mm256_setzero_ps(), _CMP_LT_OQ);
+    auto pick = [&](__m256 keep, __m256 swapped) { return _mm256_blendv_ps(keep, swapped, neg); };
+    wp.kx_is[0] = pick(kz2, kz1);
+    wp.kx_is[1] = pick(kz0, kz2);
+    wp.ky_is[0] = pick(kz1, kz2);
+    wp.ky_is[1] = pick(kz2, kz0);
+    wp.sx = _mm256_div_ps(permuted(wp.kx_is, p.d), dz);
+    wp.sy = _mm256_div_ps(permuted(wp.ky_is, p.d), dz);
+    wp.sz = _mm256_div_ps(_mm256_set1_ps(1.0f), dz);
+    return wp;
+}
+
+// Component `is` (a permuted axis) of the lanes' vectors V.
+inline __m256 permuted(const __m256 is[2], const __m256 V[3]) {
+    return _mm256_blendv_ps(_mm256_blendv_ps(V[2], V[1], is[1]), V[0], is[0]);
+}
+
+// intersect_robust of one triangle (lane k of block b) against every ray of the packet: the
+// float part in SIMD with its operations in the same order, pairs it cannot decide through
+// intersect_robust itself (its double fallback), so each pair is decided as the one-ray
+// robust walk decides it. Ties at equal t go to the lower triangle index (tie_limit,
+// nearer_by_prim), as there. Branch-free but for the rare undecided pairs, as the fast test.
+__attribute__((always_inline)) inline void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p, __m256 lanes,
+                                             const WatertightPacket& wp, const Ray* rays) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+    __m256 A[3], B[3], C[3];  // vertex - origin, per axis
+    for (int a = 0; a < 3; ++a) {
+        A[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[0][a][k]), p.o[a]);
+        B[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[1][a][k]), p.o[a]);
+        C[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[2][a][k]), p.o[a]);
+    }
+    const __m256 Az = permuted(wp.kz_is, A), Bz = permuted(wp.kz_is, B), Cz = permuted(wp.kz_is, C);
+    const __m256 ax = _mm256_sub_ps(permuted(wp.kx_is, A), _mm256_mul_ps(wp.sx, Az));
+    const __m256 ay = _mm256_sub_ps(permuted(wp.ky_is, A), _mm256_mul_ps(wp.sy, Az));
+    const __m256 bx = _mm256_sub_ps(permuted(wp.kx_is, B), _mm256_mul_ps(wp.sx, Bz));
+    const __m256 by = _mm256_sub_ps(permuted(wp.ky_is, B), _mm256_mul_ps(wp.sy, Bz));
+    const __m256 cx = _mm256_sub_ps(permuted(wp.kx_is, C), _mm256_mul_ps(wp.sx, Cz));
+    const __m256 cy = _mm256_sub_ps(permuted(wp.ky_is, C), _mm256_mul_ps(wp.sy, Cz));
+    const __m256 p0l = _mm256_mul_ps(cx, by), p0r = _mm256_mul_ps(cy, bx);
+    const __m256 p1l = _mm256_mul_ps(ax, cy), p1r = _mm256_mul_ps(ay, cx);
+    const __m256 p2l = _mm256_mul_ps(bx, ay), p2r = _mm256_mul_ps(by, ax);
+    const __m256 e0 = _mm256_sub_ps(p0l, p0r), e1 = _mm256_sub_ps(p1l, p1r), e2 = _mm256_sub_ps(p2l, p2r);
+    const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
+                 kf = _mm256_set1_ps(detail::kEdgeFloor);
+    auto l1 = [&](const __m256* P) { return _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])); };
+    const __m256 ea = _mm256_mul_ps(kc, l1(A)), eb = _mm256_mul_ps(kc, l1(B)), ec = _mm256_mul_ps(kc, l1(C));
+    const __m256 na = _mm256_add_ps(_mm256_add_ps(vabs(ax), vabs(ay)), ea);
+    const __m256 nb = _mm256_add_ps(_mm256_add_ps(vabs(bx), vabs(by)), eb);
+    const __m256 nc = _mm256_add_ps(_mm256_add_ps(vabs(cx), vabs(cy)), ec);
+    auto bound = [&](__m256 pl, __m256 pr, __m256 n1, __m256 e1_, __m256 n2, __m256 e2_) {
+        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
+                                           _mm256_add_ps(_mm256_mul_ps(n1, e1_), _mm256_mul_ps(n2, e2_))), kf);
+    };
+    const __m256 s0 = _mm256_cmp_ps(vabs(e0), bound(p0l, p0r, nb, ec, nc, eb), _CMP_GT_OQ);
+    const __m256 s1 = _mm256_cmp_ps(vabs(e1), bound(p1l, p1r, nc, ea, na, ec), _CMP_GT_OQ);
+    const __m256 s2 = _mm256_cmp_ps(vabs(e2), bound(p2l, p2r, na, eb, nb, ea), _CMP_GT_OQ);
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_GT_OQ)),
+                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_GT_OQ))),
+                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_GT_OQ)));
+    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_LT_OQ)),
+                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_LT_OQ))),
+                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_LT_OQ)));
+    const __m256 todo = _mm256_andnot_ps(_mm256_and_ps(pos, neg), lanes);  // not proven misses
+    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+    const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(wp.sz, Az)), tb = _mm256_mul_ps(e1, _mm256_mul_ps(wp.sz, Bz)),
+                 tc = _mm256_mul_ps(e2, _mm256_mul_ps(wp.sz, Cz));
+    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
+    const __m256 decided = _mm256_and_ps(
+        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
+        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
+                                                 _CMP_GT_OQ)));
+    const __m256 sign_t = _mm256_and_ps(p.t, sign);  // tie_limit of each lane's best t
+    const __m256 limit = _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_xor_ps(p.t, sign_t), _mm256_set1_ps(9.5367432e-7f)));
+    const __m256 tmin_det = _mm256_mul_ps(p.tmin, det), tmax_det = _mm256_mul_ps(limit, det);
+    const __m256 in_neg = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_GT_OQ));
+    const __m256 in_pos = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_GT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_LT_OQ));
+    const __m256 in_range = _mm256_blendv_ps(in_pos, in_neg, _mm256_cmp_ps(det, zero, _CMP_LT_OQ));
+    __m256 take = _mm256_and_ps(_mm256_and_ps(todo, decided), in_range);
+    const __m256i prim = _mm256_set1_epi32(b.prim[k]);
+    {
+        const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
+        const __m256 t = _mm256_mul_ps(tscaled, inv_det);
+        // nearer_by_prim: t < best, or t == best and a lower triangle index
+        const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t, p.t, _CMP_EQ_OQ),
+                                         _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
+        take = _mm256_and_ps(take, _mm256_or_ps(_mm256_cmp_ps(t, p.t, _CMP_LT_OQ), tie));
+        p.t = _mm256_blendv_ps(p.t, t, take);
+        p.u = _mm256_blendv_ps(p.u, _mm256_mul_ps(e1, inv_det), take);
+        p.v = _mm256_blendv_ps(p.v, _mm256_mul_ps(e2, inv_det), take);
+        p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(prim), take));
+    }
+    uint32_t undecided = uint32_t(_mm256_movemask_ps(_mm256_andnot_ps(decided, todo)));
+    if (!undecided) return;
+    alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
+    alignas(32) int32_t pr[kPacketLanes];
+    _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(pr), p.prim);
+    const Vec3 q0{b.p[0][0][k], b.p[0][1][k], b.p[0][2][k]};
+    const Vec3 q1{b.p[1][0][k], b.p[1][1][k], b.p[1][2][k]};
+    const Vec3 q2{b.p[2][0][k], b.p[2][1][k], b.p[2][2][k]};
+    for (; undecided; undecided &= undecided - 1) {
+        const int i = lowest_bit(undecided);
+        float ti, ui, vi;
+        if (!intersect_robust(RobustIntersector::prepare(rays[i]), q0, q1, q2, tie_limit(t[i]), ti, ui, vi) ||
+            !nearer_by_prim(ti, b.prim[k], Hit{t[i], u[i], v[i], pr[i]}))
+            continue;
+        t[i] = ti; u[i] = ui; v[i] = vi; pr[i] = b.prim[k];
+    }
+    p.t = _mm256_load_ps(t); p.u = _mm256_load_ps(u); p.v = _mm256_load_ps(v);
+    p.prim = _mm256_load_si256(reinterpret_cast<const __m256i*>(pr));
 }
 
 inline __m256 lane_mask(uint32_t bits) {
@@ -80,14 +219,14 @@ inline __m256 lane_mask(uint32_t bits) {
 }
 
 // One ray's walk from (child, tris) to the end of that subtree, seeded with lane k's best hit.
-template <bool AnyHit>
+template <bool AnyHit, class Isect>
 inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t child, uint32_t tris, Packet8& p) {
     alignas(32) float t[8], u[8], v[8];
     alignas(32) int32_t prim[8];
     _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
     _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
-    Wide8Walk<AnyHit, FastIntersector, ProductionMode> walk;
-    walk.start(w, rays[k], FastIntersector::RayData{});
+    Wide8Walk<AnyHit, Isect, ProductionMode> walk;
+    walk.start(w, rays[k], Isect::prepare(rays[k]));
     walk.best = Hit{t[k], u[k], v[k], prim[k]};
     walk.child = child;
     walk.tris = tris;
@@ -100,9 +239,16 @@ inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t chil
 // Closest hits of the rays in `lanes` (bits of rays[0..7]; each already in the tree's frame).
 // AnyHit (shadow rays): a ray leaves the packet at its first leaf with a hit; which of its hits
 // it reports may then differ from the one-ray walk's, whether it hits does not.
-template <bool AnyHit>
+template <bool AnyHit, class Isect>
 inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t lanes, Packet8& p) {
     if (w.node_count == 0 || lanes == 0) return;
+    constexpr bool kRobust = Isect::conservative_boxes;
+    WatertightPacket wp;
+    if constexpr (kRobust) wp = make_watertight_packet(p);
+    __m256 zero_axis[3];  // robust: lanes whose direction component is exactly 0
+    for (int a = 0; a < 3; ++a) zero_axis[a] = _mm256_cmp_ps(p.d[a], _mm256_setzero_ps(), _CMP_EQ_OQ);
+    const __m256 any_zero = _mm256_or_ps(_mm256_or_ps(zero_axis[0], zero_axis[1]), zero_axis[2]);
+    const bool axis_parallel = kRobust && !_mm256_testz_ps(any_zero, any_zero);
     uint32_t done = 0;  // any-hit: rays that have their hit
     PacketEntry stack[kWide8Stack];
     int sp = 0;
@@ -111,11 +257,11 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     uint32_t active = lanes;
     for (;;) {
         if (uint32_t(__builtin_popcount(active)) < uint32_t(kPacketMinRays)) {
-            for (uint32_t m = active; m; m &= m - 1) finish_lane<AnyHit>(w, rays, lowest_bit(m), child, tris, p);
+            for (uint32_t m = active; m; m &= m - 1) finish_lane<AnyHit, Isect>(w, rays, lowest_bit(m), child, tris, p);
         } else if (tris == 0) {
             const Node8& n = w.nodes[child];
             const __m256 act = lane_mask(active);
-            const __m256 inf = _mm256_set1_ps(kInf), nan = _mm256_set1_ps(__builtin_nanf(""));
+            const __m256 inf = _mm256_set1_ps(kInf), ninf = _mm256_set1_ps(-kInf), nan = _mm256_set1_ps(__builtin_nanf(""));
             __m256 tnear[kWide8Width];
             uint32_t entered[kWide8Width];
             float key[kWide8Width];
@@ -128,9 +274,18 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
                     const __m256 t1 = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.hi[a][k]), p.o[a]), p.inv[a]);
                     lo_t[a] = _mm256_min_ps(t0, t1);
                     hi_t[a] = _mm256_max_ps(t0, t1);
+                    if (axis_parallel) {  // box.h's conservative test: a zero component exactly
+                        if (_mm256_testz_ps(zero_axis[a], zero_axis[a])) continue;
+                        const __m256 inside =
+                            _mm256_and_ps(_mm256_cmp_ps(p.o[a], _mm256_set1_ps(n.lo[a][k]), _CMP_GE_OQ),
+                                          _mm256_cmp_ps(p.o[a], _mm256_set1_ps(n.hi[a][k]), _CMP_LE_OQ));
+                        lo_t[a] = _mm256_blendv_ps(lo_t[a], _mm256_blendv_ps(inf, ninf, inside), zero_axis[a]);
+                        hi_t[a] = _mm256_blendv_ps(hi_t[a], _mm256_blendv_ps(ninf, inf, inside), zero_axis[a]);
+                    }
                 }
                 const __m256 tn = _mm256_max_ps(_mm256_max_ps(lo_t[0], lo_t[1]), _mm256_max_ps(lo_t[2], p.tmin));
-                const __m256 tf = _mm256_min_ps(_mm256_min_ps(_mm256_min_ps(hi_t[0], hi_t[1]), hi_t[2]), p.t);
+                __m256 tf = _mm256_min_ps(_mm256_min_ps(_mm256_min_ps(hi_t[0], hi_t[1]), hi_t[2]), p.t);
+                if constexpr (kRobust) tf = _mm256_mul_ps(tf, _mm256_set1_ps(kSlabPad));
                 const __m256 in = _mm256_and_ps(act, _mm256_cmp_ps(tn, tf, _CMP_LE_OQ));
                 if (_mm256_testz_ps(in, in)) continue;
                 // Rays that missed get NaN, which no later "entry <= best" test passes (an
@@ -162,7 +317,10 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
         } else {
             const __m256 act = lane_mask(active);
             const TriBlock* b = w.blocks + child;
-            for (uint32_t i = 0; i < tris; ++i) intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), p, act);
+            for (uint32_t i = 0; i < tris; ++i) {
+                if constexpr (kRobust) intersect_packet_triangle_robust(b[i / kWideWidth], int(i % kWideWidth), p, act, wp, rays);
+                else intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), p, act);
+            }
             if constexpr (AnyHit) {
                 done |= active & uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
                                      _mm256_cmpgt_epi32(p.prim, _mm256_set1_epi32(-1)))));
