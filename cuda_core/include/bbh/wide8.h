@@ -217,6 +217,72 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
     return found;
 }
 
+// The float part of the watertight test (triangle.h: intersect_robust) on eight (triangle, ray)
+// pairs: eight triangles against one ray (intersect_block_pair_robust), or one triangle against
+// eight rays (the robust packets of wide8_packet.h). A, B, C: vertex - origin per axis; Ap, Bp,
+// Cp: the same as (kx, ky, kz) of each pair's ray. The operations and their order are those of
+// intersect_robust, so each pair's edges, bounds and decisions round exactly as there. miss: the
+// decided edges prove a miss; decided: every edge decided and t's products in range (the float
+// answer stands); the others go to intersect_robust's double fallback.
+struct Watertight8 {
+    __m256 e1, e2, det, tscaled, miss, decided;
+};
+
+// Inlined by force: as a call it returned its struct through memory (robust packets 8 % slower).
+__attribute__((always_inline)) inline Watertight8 watertight8(const __m256 A[3], const __m256 B[3], const __m256 C[3],
+                                                              const __m256 Ap[3], const __m256 Bp[3],
+                                                              const __m256 Cp[3], __m256 sx, __m256 sy, __m256 sz) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+    const __m256 ax = _mm256_sub_ps(Ap[0], _mm256_mul_ps(sx, Ap[2])), ay = _mm256_sub_ps(Ap[1], _mm256_mul_ps(sy, Ap[2]));
+    const __m256 bx = _mm256_sub_ps(Bp[0], _mm256_mul_ps(sx, Bp[2])), by = _mm256_sub_ps(Bp[1], _mm256_mul_ps(sy, Bp[2]));
+    const __m256 cx = _mm256_sub_ps(Cp[0], _mm256_mul_ps(sx, Cp[2])), cy = _mm256_sub_ps(Cp[1], _mm256_mul_ps(sy, Cp[2]));
+    const __m256 p0l = _mm256_mul_ps(cx, by), p0r = _mm256_mul_ps(cy, bx);
+    const __m256 p1l = _mm256_mul_ps(ax, cy), p1r = _mm256_mul_ps(ay, cx);
+    const __m256 p2l = _mm256_mul_ps(bx, ay), p2r = _mm256_mul_ps(by, ax);
+    const __m256 e0 = _mm256_sub_ps(p0l, p0r), e1 = _mm256_sub_ps(p1l, p1r), e2 = _mm256_sub_ps(p2l, p2r);
+    const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
+                 kf = _mm256_set1_ps(detail::kEdgeFloor);
+    auto l1 = [&](const __m256* P) { return _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])); };
+    const __m256 ea = _mm256_mul_ps(kc, l1(A)), eb = _mm256_mul_ps(kc, l1(B)), ec = _mm256_mul_ps(kc, l1(C));
+    const __m256 na = _mm256_add_ps(_mm256_add_ps(vabs(ax), vabs(ay)), ea);
+    const __m256 nb = _mm256_add_ps(_mm256_add_ps(vabs(bx), vabs(by)), eb);
+    const __m256 nc = _mm256_add_ps(_mm256_add_ps(vabs(cx), vabs(cy)), ec);
+    auto bound = [&](__m256 pl, __m256 pr, __m256 n1, __m256 e1_, __m256 n2, __m256 e2_) {
+        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
+                                           _mm256_add_ps(_mm256_mul_ps(n1, e1_), _mm256_mul_ps(n2, e2_))), kf);
+    };
+    const __m256 s0 = _mm256_cmp_ps(vabs(e0), bound(p0l, p0r, nb, ec, nc, eb), _CMP_GT_OQ);
+    const __m256 s1 = _mm256_cmp_ps(vabs(e1), bound(p1l, p1r, nc, ea, na, ec), _CMP_GT_OQ);
+    const __m256 s2 = _mm256_cmp_ps(vabs(e2), bound(p2l, p2r, na, eb, nb, ea), _CMP_GT_OQ);
+    const __m256 zero = _mm256_setzero_ps();
+    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_GT_OQ)),
+                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_GT_OQ))),
+                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_GT_OQ)));
+    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_LT_OQ)),
+                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_LT_OQ))),
+                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_LT_OQ)));
+    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+    const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(sz, Ap[2])), tb = _mm256_mul_ps(e1, _mm256_mul_ps(sz, Bp[2])),
+                 tc = _mm256_mul_ps(e2, _mm256_mul_ps(sz, Cp[2]));
+    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
+    const __m256 decided = _mm256_and_ps(
+        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
+        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
+                                                 _CMP_GT_OQ)));
+    return Watertight8{e1, e2, det, tscaled, _mm256_and_ps(pos, neg), decided};
+}
+
+// intersect_robust's range test of a decided pair, tmin < t < tmax in scaled form.
+__attribute__((always_inline)) inline __m256 watertight_in_range(const Watertight8& f, __m256 tmin, __m256 tmax) {
+    const __m256 tmin_det = _mm256_mul_ps(tmin, f.det), tmax_det = _mm256_mul_ps(tmax, f.det);
+    const __m256 in_neg =
+        _mm256_and_ps(_mm256_cmp_ps(f.tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(f.tscaled, tmax_det, _CMP_GT_OQ));
+    const __m256 in_pos =
+        _mm256_and_ps(_mm256_cmp_ps(f.tscaled, tmin_det, _CMP_GT_OQ), _mm256_cmp_ps(f.tscaled, tmax_det, _CMP_LT_OQ));
+    return _mm256_blendv_ps(in_pos, in_neg, _mm256_cmp_ps(f.det, _mm256_setzero_ps(), _CMP_LT_OQ));
+}
+
 // The watertight test (triangle.h: intersect_robust) on up to eight triangles at once: b1
 // null tests b0's four only. The float part (shear, edge functions, their error bounds, the
 // decided/undecided split) runs in SIMD with the operations of intersect_robust in the same
@@ -233,8 +299,6 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
     auto ld = [&](int v, int a) {
         return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])), _mm_load_ps(hi_block.p[v][a]), 1);
     };
-    const __m256 sign = _mm256_set1_ps(-0.0f);
-    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
     const __m256 o[3] = {_mm256_set1_ps(w.o.x), _mm256_set1_ps(w.o.y), _mm256_set1_ps(w.o.z)};
     __m256 A[3], B[3], C[3];  // vertex - origin, per axis (unpermuted)
     for (int a = 0; a < 3; ++a) {
@@ -242,62 +306,23 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
         B[a] = _mm256_sub_ps(ld(1, a), o[a]);
         C[a] = _mm256_sub_ps(ld(2, a), o[a]);
     }
-    const __m256 sx = _mm256_set1_ps(w.sx), sy = _mm256_set1_ps(w.sy), sz = _mm256_set1_ps(w.sz);
-    const int kx = w.kx, ky = w.ky, kz = w.kz;
-    const __m256 ax = _mm256_sub_ps(A[kx], _mm256_mul_ps(sx, A[kz])), ay = _mm256_sub_ps(A[ky], _mm256_mul_ps(sy, A[kz]));
-    const __m256 bx = _mm256_sub_ps(B[kx], _mm256_mul_ps(sx, B[kz])), by = _mm256_sub_ps(B[ky], _mm256_mul_ps(sy, B[kz]));
-    const __m256 cx = _mm256_sub_ps(C[kx], _mm256_mul_ps(sx, C[kz])), cy = _mm256_sub_ps(C[ky], _mm256_mul_ps(sy, C[kz]));
-    const __m256 p0l = _mm256_mul_ps(cx, by), p0r = _mm256_mul_ps(cy, bx);
-    const __m256 p1l = _mm256_mul_ps(ax, cy), p1r = _mm256_mul_ps(ay, cx);
-    const __m256 p2l = _mm256_mul_ps(bx, ay), p2r = _mm256_mul_ps(by, ax);
-    const __m256 e0 = _mm256_sub_ps(p0l, p0r), e1 = _mm256_sub_ps(p1l, p1r), e2 = _mm256_sub_ps(p2l, p2r);
-    const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
-                 kf = _mm256_set1_ps(detail::kEdgeFloor);
-    auto l1 = [&](const __m256* P) { return _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])); };
-    const __m256 ea = _mm256_mul_ps(kc, l1(A)), eb = _mm256_mul_ps(kc, l1(B)), ec = _mm256_mul_ps(kc, l1(C));
-    const __m256 na = _mm256_add_ps(_mm256_add_ps(vabs(ax), vabs(ay)), ea);
-    const __m256 nb = _mm256_add_ps(_mm256_add_ps(vabs(bx), vabs(by)), eb);
-    const __m256 nc = _mm256_add_ps(_mm256_add_ps(vabs(cx), vabs(cy)), ec);
-    auto bound = [&](__m256 pl, __m256 pr, __m256 n1, __m256 e1_, __m256 n2, __m256 e2_) {
-        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
-                                           _mm256_add_ps(_mm256_mul_ps(n1, e1_), _mm256_mul_ps(n2, e2_))), kf);
-    };
-    const __m256 bd0 = bound(p0l, p0r, nb, ec, nc, eb);
-    const __m256 bd1 = bound(p1l, p1r, nc, ea, na, ec);
-    const __m256 bd2 = bound(p2l, p2r, na, eb, nb, ea);
-    const __m256 s0 = _mm256_cmp_ps(vabs(e0), bd0, _CMP_GT_OQ), s1 = _mm256_cmp_ps(vabs(e1), bd1, _CMP_GT_OQ),
-                 s2 = _mm256_cmp_ps(vabs(e2), bd2, _CMP_GT_OQ);
-    const __m256 zero = _mm256_setzero_ps();
-    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_GT_OQ)),
-                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_GT_OQ))),
-                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_GT_OQ)));
-    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_LT_OQ)),
-                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_LT_OQ))),
-                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_LT_OQ)));
-    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
-    const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(sz, A[kz])), tb = _mm256_mul_ps(e1, _mm256_mul_ps(sz, B[kz])),
-                 tc = _mm256_mul_ps(e2, _mm256_mul_ps(sz, C[kz]));
-    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
-    const __m256 decided = _mm256_and_ps(
-        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
-        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
-                                                 _CMP_GT_OQ)));
+    const __m256 Ap[3] = {A[w.kx], A[w.ky], A[w.kz]}, Bp[3] = {B[w.kx], B[w.ky], B[w.kz]},
+                 Cp[3] = {C[w.kx], C[w.ky], C[w.kz]};
+    const Watertight8 f = watertight8(A, B, C, Ap, Bp, Cp, _mm256_set1_ps(w.sx), _mm256_set1_ps(w.sy),
+                                      _mm256_set1_ps(w.sz));
     // Range check against the incoming best.t (a lane that fails it fails any nearer limit).
-    const __m256 tmin_det = _mm256_mul_ps(_mm256_set1_ps(w.tmin), det);
-    const __m256 tmax_det = _mm256_mul_ps(_mm256_set1_ps(tie_limit(best.t)), det);
-    const __m256 in_neg = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_GT_OQ));
-    const __m256 in_pos = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_GT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_LT_OQ));
-    const __m256 in_range = _mm256_blendv_ps(in_pos, in_neg, _mm256_cmp_ps(det, zero, _CMP_LT_OQ));
+    const __m256 in_range = watertight_in_range(f, _mm256_set1_ps(w.tmin), _mm256_set1_ps(tie_limit(best.t)));
     uint32_t lanes = ~(uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)b0.prim)))) |
                        uint32_t(_mm_movemask_ps(_mm_castsi128_ps(_mm_load_si128((const __m128i*)hi_block.prim)))) << 4);
     lanes &= b1 ? 0xFFu : 0xFu;
-    const uint32_t miss = uint32_t(_mm256_movemask_ps(_mm256_and_ps(pos, neg)));
-    const uint32_t dec = uint32_t(_mm256_movemask_ps(decided));
+    const uint32_t miss = uint32_t(_mm256_movemask_ps(f.miss));
+    const uint32_t dec = uint32_t(_mm256_movemask_ps(f.decided));
     const uint32_t dec_hit = dec & uint32_t(_mm256_movemask_ps(in_range));
     uint32_t todo = lanes & ~miss & (dec_hit | ~dec);
     if (!todo) return -1;
     alignas(32) float det_a[8], ts_a[8], e1_a[8], e2_a[8];
-    _mm256_store_ps(det_a, det); _mm256_store_ps(ts_a, tscaled); _mm256_store_ps(e1_a, e1); _mm256_store_ps(e2_a, e2);
+    _mm256_store_ps(det_a, f.det); _mm256_store_ps(ts_a, f.tscaled); _mm256_store_ps(e1_a, f.e1);
+    _mm256_store_ps(e2_a, f.e2);
     int found = -1;
     for (; todo; todo &= todo - 1) {
         const int k = lowest_bit(todo);

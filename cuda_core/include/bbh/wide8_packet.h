@@ -120,78 +120,36 @@ inline __m256 permuted(const __m256 is[2], const __m256 V[3]) {
 // intersect_robust itself (its double fallback), so each pair is decided as the one-ray
 // robust walk decides it. Ties at equal t go to the lower triangle index (tie_limit,
 // nearer_by_prim), as there. Branch-free but for the rare undecided pairs, as the fast test.
-__attribute__((always_inline)) inline void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p, __m256 lanes,
-                                             const WatertightPacket& wp, const Ray* rays) {
-    const __m256 sign = _mm256_set1_ps(-0.0f);
-    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+__attribute__((always_inline)) inline void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p,
+                                                                          __m256 lanes, const WatertightPacket& wp,
+                                                                          const Ray* rays) {
     __m256 A[3], B[3], C[3];  // vertex - origin, per axis
     for (int a = 0; a < 3; ++a) {
         A[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[0][a][k]), p.o[a]);
         B[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[1][a][k]), p.o[a]);
         C[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[2][a][k]), p.o[a]);
     }
-    const __m256 Az = permuted(wp.kz_is, A), Bz = permuted(wp.kz_is, B), Cz = permuted(wp.kz_is, C);
-    const __m256 ax = _mm256_sub_ps(permuted(wp.kx_is, A), _mm256_mul_ps(wp.sx, Az));
-    const __m256 ay = _mm256_sub_ps(permuted(wp.ky_is, A), _mm256_mul_ps(wp.sy, Az));
-    const __m256 bx = _mm256_sub_ps(permuted(wp.kx_is, B), _mm256_mul_ps(wp.sx, Bz));
-    const __m256 by = _mm256_sub_ps(permuted(wp.ky_is, B), _mm256_mul_ps(wp.sy, Bz));
-    const __m256 cx = _mm256_sub_ps(permuted(wp.kx_is, C), _mm256_mul_ps(wp.sx, Cz));
-    const __m256 cy = _mm256_sub_ps(permuted(wp.ky_is, C), _mm256_mul_ps(wp.sy, Cz));
-    const __m256 p0l = _mm256_mul_ps(cx, by), p0r = _mm256_mul_ps(cy, bx);
-    const __m256 p1l = _mm256_mul_ps(ax, cy), p1r = _mm256_mul_ps(ay, cx);
-    const __m256 p2l = _mm256_mul_ps(bx, ay), p2r = _mm256_mul_ps(by, ax);
-    const __m256 e0 = _mm256_sub_ps(p0l, p0r), e1 = _mm256_sub_ps(p1l, p1r), e2 = _mm256_sub_ps(p2l, p2r);
-    const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
-                 kf = _mm256_set1_ps(detail::kEdgeFloor);
-    auto l1 = [&](const __m256* P) { return _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])); };
-    const __m256 ea = _mm256_mul_ps(kc, l1(A)), eb = _mm256_mul_ps(kc, l1(B)), ec = _mm256_mul_ps(kc, l1(C));
-    const __m256 na = _mm256_add_ps(_mm256_add_ps(vabs(ax), vabs(ay)), ea);
-    const __m256 nb = _mm256_add_ps(_mm256_add_ps(vabs(bx), vabs(by)), eb);
-    const __m256 nc = _mm256_add_ps(_mm256_add_ps(vabs(cx), vabs(cy)), ec);
-    auto bound = [&](__m256 pl, __m256 pr, __m256 n1, __m256 e1_, __m256 n2, __m256 e2_) {
-        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
-                                           _mm256_add_ps(_mm256_mul_ps(n1, e1_), _mm256_mul_ps(n2, e2_))), kf);
-    };
-    const __m256 s0 = _mm256_cmp_ps(vabs(e0), bound(p0l, p0r, nb, ec, nc, eb), _CMP_GT_OQ);
-    const __m256 s1 = _mm256_cmp_ps(vabs(e1), bound(p1l, p1r, nc, ea, na, ec), _CMP_GT_OQ);
-    const __m256 s2 = _mm256_cmp_ps(vabs(e2), bound(p2l, p2r, na, eb, nb, ea), _CMP_GT_OQ);
-    const __m256 zero = _mm256_setzero_ps();
-    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_GT_OQ)),
-                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_GT_OQ))),
-                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_GT_OQ)));
-    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_LT_OQ)),
-                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_LT_OQ))),
-                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_LT_OQ)));
-    const __m256 todo = _mm256_andnot_ps(_mm256_and_ps(pos, neg), lanes);  // not proven misses
-    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
-    const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(wp.sz, Az)), tb = _mm256_mul_ps(e1, _mm256_mul_ps(wp.sz, Bz)),
-                 tc = _mm256_mul_ps(e2, _mm256_mul_ps(wp.sz, Cz));
-    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
-    const __m256 decided = _mm256_and_ps(
-        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
-        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
-                                                 _CMP_GT_OQ)));
-    const __m256 sign_t = _mm256_and_ps(p.t, sign);  // tie_limit of each lane's best t
-    const __m256 limit = _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_xor_ps(p.t, sign_t), _mm256_set1_ps(9.5367432e-7f)));
-    const __m256 tmin_det = _mm256_mul_ps(p.tmin, det), tmax_det = _mm256_mul_ps(limit, det);
-    const __m256 in_neg = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_GT_OQ));
-    const __m256 in_pos = _mm256_and_ps(_mm256_cmp_ps(tscaled, tmin_det, _CMP_GT_OQ), _mm256_cmp_ps(tscaled, tmax_det, _CMP_LT_OQ));
-    const __m256 in_range = _mm256_blendv_ps(in_pos, in_neg, _mm256_cmp_ps(det, zero, _CMP_LT_OQ));
-    __m256 take = _mm256_and_ps(_mm256_and_ps(todo, decided), in_range);
+    const __m256 Ap[3] = {permuted(wp.kx_is, A), permuted(wp.ky_is, A), permuted(wp.kz_is, A)};
+    const __m256 Bp[3] = {permuted(wp.kx_is, B), permuted(wp.ky_is, B), permuted(wp.kz_is, B)};
+    const __m256 Cp[3] = {permuted(wp.kx_is, C), permuted(wp.ky_is, C), permuted(wp.kz_is, C)};
+    const Watertight8 f = watertight8(A, B, C, Ap, Bp, Cp, wp.sx, wp.sy, wp.sz);
+    const __m256 todo = _mm256_andnot_ps(f.miss, lanes);  // not proven misses
+    const __m256 sign = _mm256_set1_ps(-0.0f);  // the limit: each lane's tie_limit(best t)
+    const __m256 limit =
+        _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_andnot_ps(sign, p.t), _mm256_set1_ps(9.5367432e-7f)));
+    const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), f.det);
+    const __m256 t_hit = _mm256_mul_ps(f.tscaled, inv_det);
+    // nearer_by_prim: t < best, or t == best and a lower triangle index
     const __m256i prim = _mm256_set1_epi32(b.prim[k]);
-    {
-        const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), det);
-        const __m256 t = _mm256_mul_ps(tscaled, inv_det);
-        // nearer_by_prim: t < best, or t == best and a lower triangle index
-        const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t, p.t, _CMP_EQ_OQ),
-                                         _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
-        take = _mm256_and_ps(take, _mm256_or_ps(_mm256_cmp_ps(t, p.t, _CMP_LT_OQ), tie));
-        p.t = _mm256_blendv_ps(p.t, t, take);
-        p.u = _mm256_blendv_ps(p.u, _mm256_mul_ps(e1, inv_det), take);
-        p.v = _mm256_blendv_ps(p.v, _mm256_mul_ps(e2, inv_det), take);
-        p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(prim), take));
-    }
-    uint32_t undecided = uint32_t(_mm256_movemask_ps(_mm256_andnot_ps(decided, todo)));
+    const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t_hit, p.t, _CMP_EQ_OQ),
+                                     _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
+    const __m256 take = _mm256_and_ps(_mm256_and_ps(_mm256_and_ps(todo, f.decided), watertight_in_range(f, p.tmin, limit)),
+                                      _mm256_or_ps(_mm256_cmp_ps(t_hit, p.t, _CMP_LT_OQ), tie));
+    p.t = _mm256_blendv_ps(p.t, t_hit, take);
+    p.u = _mm256_blendv_ps(p.u, _mm256_mul_ps(f.e1, inv_det), take);
+    p.v = _mm256_blendv_ps(p.v, _mm256_mul_ps(f.e2, inv_det), take);
+    p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(prim), take));
+    uint32_t undecided = uint32_t(_mm256_movemask_ps(_mm256_andnot_ps(f.decided, todo)));
     if (!undecided) return;
     alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
     alignas(32) int32_t pr[kPacketLanes];
