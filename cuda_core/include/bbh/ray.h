@@ -30,7 +30,8 @@ BBH_HD bool nearer_by_prim(float t, int32_t prim, const Hit& best) {
 // a pair whose rounded t equals tmax may fail it. The 8-wide robust walks pass it this limit,
 // a few units in the last place above the best t, and then decide by nearer_by_prim on the
 // rounded t: ties at equal t go to the lower triangle index whatever the visiting order.
-BBH_HD float tie_limit(float best_t) { return best_t + (best_t < 0.0f ? -best_t : best_t) * 9.5367432e-7f; }
+constexpr float kTieSlack = 9.5367432e-7f;  // 2^-20: eight units in the last place
+BBH_HD float tie_limit(float best_t) { return best_t + (best_t < 0.0f ? -best_t : best_t) * kTieSlack; }
 
 // 1/x, but a zero (or -0) or subnormal component becomes +-1/FLT_MIN: finite, so a slab test
 // never evaluates 0 * inf = NaN when the origin lies on a slab plane; the sign of -0 is kept.

@@ -135,15 +135,15 @@ BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float 
 }
 
 #if BBH_AVX2
-// Moller-Trumbore's determinant, barycentrics and distance for eight (triangle, ray) pairs:
-// eight triangles against one ray (intersect_block_pair_fast), or one triangle against eight
-// rays (the packets of wide8_packet.h). The operations and their order are those of
-// intersect_moller_trumbore, so each pair rounds exactly as there.
 // Lanes whose value is finite (not NaN, not +-inf), as is_finite.
 inline __m256 finite_lanes(__m256 x) {
     return _mm256_cmp_ps(_mm256_sub_ps(x, x), _mm256_setzero_ps(), _CMP_EQ_OQ);
 }
 
+// Moller-Trumbore's determinant, barycentrics and distance for eight (triangle, ray) pairs:
+// eight triangles against one ray (intersect_block_pair_fast), or one triangle against eight
+// rays (the packets of wide8_packet.h). The operations and their order are those of
+// intersect_moller_trumbore, so each pair rounds exactly as there.
 struct MollerTrumbore8 {
     __m256 det, u, v, t;
 };
@@ -519,14 +519,14 @@ private:
             return true;
         }
         if constexpr (AnyHit) {
-            for (uint32_t m = rest; m; m &= m - 1) push(n, lowest_bit(m), dist[lowest_bit(m)]);
+            for (uint32_t m = rest; m; m &= m - 1) push(n, lowest_bit(m), dist);
             go(n, k0);
             return true;
         }
         if ((rest & (rest - 1)) == 0) {  // two: enter the nearer, push the farther
             const int k1 = lowest_bit(rest);
             const bool first = dist[k0] <= dist[k1];
-            push(n, first ? k1 : k0, dist[first ? k1 : k0]);
+            push(n, first ? k1 : k0, dist);
             go(n, first ? k0 : k1);
             return true;
         }
@@ -550,7 +550,7 @@ private:
             for (; j > 0 && keys[j - 1] < key; --j) keys[j] = keys[j - 1];
             keys[j] = key;
         }
-        for (int i = 0; i < count; ++i) push(n, keys[i] & 7, dist[keys[i] & 7]);
+        for (int i = 0; i < count; ++i) push(n, keys[i] & 7, dist);
 #endif
         --sp;
         child = stack_child[sp];
@@ -562,10 +562,10 @@ private:
         child = n.child[k];
         tris = n.leaf_tris[k];
     }
-    BBH_HD void push(const Node8& n, int k, float t) {
+    BBH_HD void push(const Node8& n, int k, const float* dist) {
         stack_child[sp] = n.child[k];
         stack_tris[sp] = n.leaf_tris[k];
-        stack_t[sp] = t;
+        stack_t[sp] = dist[k];
         ++sp;
     }
 };

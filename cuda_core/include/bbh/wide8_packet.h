@@ -45,6 +45,13 @@ inline float hmin(__m256 x) {
     return _mm_cvtss_f32(m);
 }
 
+// nearer_by_prim on each lane: t below the lane's best, or equal to it with a lower triangle index.
+inline __m256 nearer_by_prim_lanes(__m256 t, __m256i prim, const Packet8& p) {
+    const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t, p.t, _CMP_EQ_OQ),
+                                     _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
+    return _mm256_or_ps(_mm256_cmp_ps(t, p.t, _CMP_LT_OQ), tie);
+}
+
 // Moller-Trumbore of one triangle (lane k of block b) against every ray of the packet, in the
 // operations of intersect_block_pair_fast; rays in `lanes` that hit nearer take the hit. No
 // early exit when no ray hits: that branch mispredicts on incoherent rays and cost more than
@@ -64,11 +71,8 @@ inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m2
     ok = _mm256_and_ps(ok, _mm256_and_ps(_mm256_cmp_ps(v, zero, _CMP_GE_OQ),
                                          _mm256_cmp_ps(_mm256_add_ps(u, v), one, _CMP_LE_OQ)));
     ok = _mm256_and_ps(ok, _mm256_cmp_ps(t, p.tmin, _CMP_GT_OQ));
-    // nearer_by_prim: t < best, or t == best and a lower triangle index
     const __m256i prim = _mm256_set1_epi32(b.prim[k]);
-    const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t, p.t, _CMP_EQ_OQ),
-                                     _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
-    ok = _mm256_and_ps(ok, _mm256_or_ps(_mm256_cmp_ps(t, p.t, _CMP_LT_OQ), tie));
+    ok = _mm256_and_ps(ok, nearer_by_prim_lanes(t, prim, p));
     p.t = _mm256_blendv_ps(p.t, t, ok);
     p.u = _mm256_blendv_ps(p.u, u, ok);
     p.v = _mm256_blendv_ps(p.v, v, ok);
@@ -83,7 +87,10 @@ struct WatertightPacket {
     __m256 kx_is[2], ky_is[2], kz_is[2];
 };
 
-inline __m256 permuted(const __m256 is[2], const __m256 V[3]);
+// Component `is` (a permuted axis) of the lanes' vectors V.
+inline __m256 permuted(const __m256 is[2], const __m256 V[3]) {
+    return _mm256_blendv_ps(_mm256_blendv_ps(V[2], V[1], is[1]), V[0], is[0]);
+}
 
 inline WatertightPacket make_watertight_packet(const Packet8& p) {
     const __m256 sign = _mm256_set1_ps(-0.0f);
@@ -110,11 +117,6 @@ inline WatertightPacket make_watertight_packet(const Packet8& p) {
     return wp;
 }
 
-// Component `is` (a permuted axis) of the lanes' vectors V.
-inline __m256 permuted(const __m256 is[2], const __m256 V[3]) {
-    return _mm256_blendv_ps(_mm256_blendv_ps(V[2], V[1], is[1]), V[0], is[0]);
-}
-
 // intersect_robust of one triangle (lane k of block b) against every ray of the packet: the
 // float part in SIMD with its operations in the same order, pairs it cannot decide through
 // intersect_robust itself (its double fallback), so each pair is decided as the one-ray
@@ -136,15 +138,12 @@ __attribute__((always_inline)) inline void intersect_packet_triangle_robust(cons
     const __m256 todo = _mm256_andnot_ps(f.miss, lanes);  // not proven misses
     const __m256 sign = _mm256_set1_ps(-0.0f);  // the limit: each lane's tie_limit(best t)
     const __m256 limit =
-        _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_andnot_ps(sign, p.t), _mm256_set1_ps(9.5367432e-7f)));
+        _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_andnot_ps(sign, p.t), _mm256_set1_ps(kTieSlack)));
     const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), f.det);
     const __m256 t_hit = _mm256_mul_ps(f.tscaled, inv_det);
-    // nearer_by_prim: t < best, or t == best and a lower triangle index
     const __m256i prim = _mm256_set1_epi32(b.prim[k]);
-    const __m256 tie = _mm256_and_ps(_mm256_cmp_ps(t_hit, p.t, _CMP_EQ_OQ),
-                                     _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, prim)));
-    const __m256 take = _mm256_and_ps(_mm256_and_ps(_mm256_and_ps(todo, f.decided), watertight_in_range(f, p.tmin, limit)),
-                                      _mm256_or_ps(_mm256_cmp_ps(t_hit, p.t, _CMP_LT_OQ), tie));
+    const __m256 take = _mm256_and_ps(_mm256_and_ps(todo, f.decided), _mm256_and_ps(watertight_in_range(f, p.tmin, limit),
+                                                                                  nearer_by_prim_lanes(t_hit, prim, p)));
     p.t = _mm256_blendv_ps(p.t, t_hit, take);
     p.u = _mm256_blendv_ps(p.u, _mm256_mul_ps(f.e1, inv_det), take);
     p.v = _mm256_blendv_ps(p.v, _mm256_mul_ps(f.e2, inv_det), take);
