@@ -36,16 +36,24 @@ struct WatertightRay {
     Real tmin;
 };
 
+// Branch-free: on incoherent rays every choice below is a coin flip, and as branches they
+// mispredicted (a tenth of robust mode's time on Suzanne). The axes and the divisions are
+// exactly those of the plain rule: kz the largest |d| component (ties to the later axis),
+// (kx, ky) the next two cyclically, swapped where d[kz] < 0 to keep the winding.
 template <typename Real>
 BBH_HD WatertightRay<Real> make_watertight_ray(Vec3T<Real> o, Vec3T<Real> d, Real tmin) {
-    Real ax = d.x < 0 ? -d.x : d.x, ay = d.y < 0 ? -d.y : d.y, az = d.z < 0 ? -d.z : d.z;
-    int kz = (ax > ay) ? (ax > az ? 0 : 2) : (ay > az ? 1 : 2);
-    int kx = kz == 2 ? 0 : kz + 1;
-    int ky = kx == 2 ? 0 : kx + 1;
-    if (d[kz] < 0) { int tmp = kx; kx = ky; ky = tmp; }  // keep the winding
+    const Real ax = d.x < 0 ? -d.x : d.x, ay = d.y < 0 ? -d.y : d.y, az = d.z < 0 ? -d.z : d.z;
+    const int x_over_y = ax > ay, x_over_z = ax > az, y_over_z = ay > az;
+    const int kz = x_over_y ? 2 - 2 * x_over_z : 2 - y_over_z;
+    const int next = kz + 1 - 3 * (kz == 2);  // (kz + 1) mod 3
+    const int after = next + 1 - 3 * (next == 2);
+    const Real dz = d[kz];
+    const int swap = dz < 0;
     WatertightRay<Real> w;
-    w.kx = kx; w.ky = ky; w.kz = kz;
-    w.sx = d[kx] / d[kz]; w.sy = d[ky] / d[kz]; w.sz = Real(1) / d[kz];
+    w.kx = swap ? after : next;
+    w.ky = swap ? next : after;
+    w.kz = kz;
+    w.sx = d[w.kx] / dz; w.sy = d[w.ky] / dz; w.sz = Real(1) / dz;
     w.o = o; w.d = d; w.tmin = tmin;
     return w;
 }
