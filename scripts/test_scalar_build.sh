@@ -9,12 +9,15 @@ WORK="${BBH_SCALAR_BUILD_DIR:-$(mktemp -d)}"
 cmake -S "$ROOT" -B "$WORK/build" -G Ninja -DBBH_SIMD=OFF -DBBH_CUDA=OFF -DCMAKE_BUILD_TYPE=Release \
   -DPython_EXECUTABLE="$PY" >/dev/null
 cmake --build "$WORK/build" -j"$(nproc)" >/dev/null
+# The installed layout (pyproject.toml: wheel.packages): bbh, bbh.comparisons and bbh/scenes.
 rm -rf "$WORK/pkg" && mkdir -p "$WORK/pkg"
-cp -r "$ROOT/plugin/bbh" "$ROOT/comparisons" "$WORK/pkg/"
+cp -r "$ROOT/plugin/bbh" "$WORK/pkg/"
+cp -r "$ROOT/comparisons" "$WORK/pkg/bbh/comparisons"
+cp -r "$ROOT/scenes" "$WORK/pkg/bbh/scenes"
 rm -f "$WORK"/pkg/bbh/_core*.so
 cp "$WORK"/build/_core*.so "$WORK/pkg/bbh/"
 cd "$ROOT"
-if [ $# -eq 0 ]; then set -- tests/test_core_agreement.py tests/test_core_inactive.py tests/test_core_isa.py; fi
+if [ $# -eq 0 ]; then set -- tests/test_core_agreement.py tests/test_core_inactive.py tests/test_core_isa.py tests/test_stability.py; fi
 BBH_MESH_DIR="${BBH_MESH_DIR:-$ROOT/scenes/meshes}" "$PY" - "$WORK/pkg" "$@" <<'PYEOF'
 import sys
 # The editable install's finder would load the installed _core: drop it, put the scalar build first.
