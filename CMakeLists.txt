@@ -26,6 +26,7 @@ add_library(bbh_cpu STATIC
   cuda_core/src/mesh_accel.cpp
   cuda_core/src/tree_layouts.cpp
   cuda_core/src/wide_builder.cpp
+  cuda_core/src/shared_leaf_builder.cpp
   cuda_core/src/isa/isa_scalar.cpp)
 target_include_directories(bbh_cpu PUBLIC cuda_core/include cuda_core/src)
 set_target_properties(bbh_cpu PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden)

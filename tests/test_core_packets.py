@@ -189,3 +189,56 @@ def test_robust_packets_match_the_robust_one_ray_path(mesh, any_hit, restore_isa
             np.testing.assert_array_equal(got.hit, one_ray.hit, err_msg=f"{mesh}/{name}")
         else:
             assert_bitwise(got, one_ray, f"{mesh}/{name}/robust")
+
+
+def _vertex_and_edge_rays(v: np.ndarray, f: np.ndarray, seed: int = 11):
+    """Rays from random points around the mesh aimed exactly at its vertices and at the
+    midpoints of its edges: the pairs that the float part of the watertight test cannot
+    decide (they go to its double fallback), and the shared edges a leak would slip through."""
+    rng = np.random.default_rng(seed)
+    targets = np.concatenate([v, 0.5 * (v[f[:, 0]] + v[f[:, 1]]), 0.5 * (v[f[:, 1]] + v[f[:, 2]])])
+    targets = np.repeat(targets, 4, axis=0)
+    c, r = v.mean(axis=0), float(np.ptp(v, axis=0).max())
+    o = c + 2.0 * r * rng.normal(size=targets.shape)
+    d = targets - o
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return o.astype(np.float32), d.astype(np.float32)
+
+
+def _small_meshes():
+    """Trees of a few nodes, which robust mode traces as packets with each leaf's vertices and
+    edges shared (bbh/shared_leaf.h): the icosahedron (one group for the whole tree), a once
+    subdivided icosphere (42 vertices: a group per leaf), and the icosahedron with a repeated
+    vertex, a collinear triangle and a duplicated face (degenerate and coincident triangles)."""
+    import trimesh
+
+    v, f = mesh_arrays("ico")
+    sphere = trimesh.creation.icosphere(subdivisions=1)
+    v_deg = np.concatenate([v, [0.5 * (v[0] + v[1])]]).astype(np.float32)
+    f_deg = np.concatenate([f, [[0, 0, 1], [0, 1, len(v)], f[3]]]).astype(np.int32)
+    return {"ico": (v, f), "icosphere80": (sphere.vertices.astype(np.float32), sphere.faces.astype(np.int32)),
+            "ico_degenerate": (v_deg, f_deg)}
+
+
+@pytest.mark.parametrize("name", ["ico", "icosphere80", "ico_degenerate"])
+def test_robust_packets_with_shared_vertices_match_the_one_ray_path(name, restore_isa):
+    """The shared-vertex leaf test shears each vertex and evaluates each edge once for all the
+    triangles that use it; each pair must still be decided and rounded bitwise as the
+    triangle-by-triangle test decides it, undecided pairs (rays through vertices and edges)
+    and degenerate triangles included."""
+    from bbh.core import set_packets
+
+    v, f = _small_meshes()[name]
+    oa, da = bbh.rays.article_rays(v, 4000)
+    ov, dv = _vertex_and_edge_rays(v, f)
+    o, d = np.concatenate([oa, ov]), np.concatenate([da, dv])
+    bvh = bbh.BBH(v, f, builder="sah")
+    before = set_packets(False)
+    try:
+        one_ray = bvh.trace(o, d, traversal="wide8", robust=True)
+    finally:
+        set_packets(before)
+    assert one_ray.hit.mean() > 0.5
+    for isa_name in supported_isas():
+        set_isa(isa_name)
+        assert_bitwise(bvh.trace(o, d, traversal="wide8", robust=True), one_ray, f"{name}/{isa_name}")

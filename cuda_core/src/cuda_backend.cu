@@ -129,6 +129,7 @@ std::string DeviceTree::upload(const BBHView& host, int device) {
     view_.wide_blocks = host.wide_blocks ? reinterpret_cast<const TriBlock*>(base + parts[4].offset) : nullptr;
     view_.wide8_nodes = host.wide8_nodes ? reinterpret_cast<const Node8*>(base + parts[5].offset) : nullptr;
     view_.wide8_blocks = host.wide8_blocks ? reinterpret_cast<const TriBlock*>(base + parts[6].offset) : nullptr;
+    view_.wide8_shared = SharedLeafTable{};  // host memory; the device tests triangle by triangle
     return {};
 }
 

@@ -25,7 +25,10 @@ void TreeLayouts::prepare(Traversal traversal) {
         wide_built = true;
     }
     if (traversal == Traversal::Wide8 && !wide8_built) {
-        wide_build_seconds = timed([&] { wide8 = collapse_to_wide8(tree); });
+        wide_build_seconds = timed([&] {
+            wide8 = collapse_to_wide8(tree);
+            if (wide8.nodes.size() <= kPacketTreeNodes) wide8_shared = share_leaf_vertices(wide8);
+        });
         wide8_built = true;
     }
 }
@@ -40,15 +43,18 @@ BBHView TreeLayouts::view() const {
     v.wide8_node_count = uint32_t(wide8.nodes.size());
     v.wide8_blocks = wide8.blocks.data();
     v.wide8_block_count = uint32_t(wide8.blocks.size());
+    v.wide8_shared = wide8_shared.table();
     return v;
 }
 
 size_t TreeLayouts::layout_bytes(Traversal traversal) const {
     if (traversal == Traversal::Wide) return wide.memory_bytes();
-    if (traversal == Traversal::Wide8) return wide8.memory_bytes();
+    if (traversal == Traversal::Wide8) return wide8.memory_bytes() + wide8_shared.memory_bytes();
     return binary_bytes(tree);
 }
 
-size_t TreeLayouts::memory_bytes() const { return binary_bytes(tree) + wide.memory_bytes() + wide8.memory_bytes(); }
+size_t TreeLayouts::memory_bytes() const {
+    return binary_bytes(tree) + wide.memory_bytes() + wide8.memory_bytes() + wide8_shared.memory_bytes();
+}
 
 }  // namespace bbh

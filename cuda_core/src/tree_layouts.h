@@ -4,6 +4,7 @@
 #pragma once
 #include "bbh/traversal.h"
 #include "builder.h"
+#include "shared_leaf_builder.h"
 #include "wide_builder.h"
 
 namespace bbh {
@@ -14,6 +15,7 @@ struct TreeLayouts {
     bool wide_built = false;
     Wide8Tree wide8;
     bool wide8_built = false;
+    SharedLeaves wide8_shared;  // trees that every group of rays traces as a packet
     double wide_build_seconds = 0.0;  // of the last wide layout built
 
     // Builds the layout `traversal` reads if it is missing. Not thread-safe: callers serialise.

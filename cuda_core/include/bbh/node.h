@@ -2,6 +2,7 @@
 // reordered so that every leaf owns a contiguous range.
 #pragma once
 #include "box.h"
+#include "shared_leaf.h"
 
 namespace bbh {
 
@@ -40,6 +41,8 @@ struct BBHView {
     uint32_t wide8_node_count = 0;
     const TriBlock* wide8_blocks = nullptr;
     uint32_t wide8_block_count = 0;
+    // Small 8-wide trees: their leaves' shared vertices and edges (host only; empty otherwise).
+    SharedLeafTable wide8_shared{};
 };
 
 }  // namespace bbh

@@ -39,21 +39,24 @@ struct WatertightRay {
 // Branch-free: on incoherent rays every choice below is a coin flip, and as branches they
 // mispredicted (a tenth of robust mode's time on Suzanne). The axes and the divisions are
 // exactly those of the plain rule: kz the largest |d| component (ties to the later axis),
-// (kx, ky) the next two cyclically, swapped where d[kz] < 0 to keep the winding.
+// (kx, ky) the next two cyclically, swapped where d[kz] < 0 to keep the winding. The axes come
+// from small tables indexed by the comparisons: written as selects, the compiler turned them
+// back into branches.
 template <typename Real>
 BBH_HD WatertightRay<Real> make_watertight_ray(Vec3T<Real> o, Vec3T<Real> d, Real tmin) {
+    // kz by (|dx| > |dy|) + 2 (|dx| > |dz|) + 4 (|dy| > |dz|); (kx, ky) by 2 kz + swap
+    constexpr int8_t kDominant[8] = {2, 2, 2, 0, 1, 2, 1, 0};
+    constexpr int8_t kOthers[6][2] = {{1, 2}, {2, 1}, {2, 0}, {0, 2}, {0, 1}, {1, 0}};
     const Real ax = d.x < 0 ? -d.x : d.x, ay = d.y < 0 ? -d.y : d.y, az = d.z < 0 ? -d.z : d.z;
-    const int x_over_y = ax > ay, x_over_z = ax > az, y_over_z = ay > az;
-    const int kz = x_over_y ? 2 - 2 * x_over_z : 2 - y_over_z;
-    const int next = kz + 1 - 3 * (kz == 2);  // (kz + 1) mod 3
-    const int after = next + 1 - 3 * (next == 2);
-    const Real dz = d[kz];
-    const int swap = dz < 0;
+    const int kz = kDominant[int(ax > ay) | int(ax > az) << 1 | int(ay > az) << 2];
+    const Real dv[3] = {d.x, d.y, d.z};
+    const Real dz = dv[kz];
+    const int8_t* others = kOthers[2 * kz + int(dz < 0)];
     WatertightRay<Real> w;
-    w.kx = swap ? after : next;
-    w.ky = swap ? next : after;
+    w.kx = others[0];
+    w.ky = others[1];
     w.kz = kz;
-    w.sx = d[w.kx] / dz; w.sy = d[w.ky] / dz; w.sz = Real(1) / dz;
+    w.sx = dv[w.kx] / dz; w.sy = dv[w.ky] / dz; w.sz = Real(1) / dz;
     w.o = o; w.d = d; w.tmin = tmin;
     return w;
 }

@@ -8,6 +8,7 @@
 // the scalar test build, the CUDA device) it runs the plain loops below, with the very same
 // operations in the same order, so every target returns bitwise the same hits and counters.
 #pragma once
+#include "shared_leaf.h"
 #include "wide.h"
 
 #if !defined(BBH_NO_SIMD) && !defined(__CUDACC__) && defined(__AVX2__)
@@ -39,15 +40,19 @@ static_assert(sizeof(Node8) == 256, "8-wide node is four cache lines");
 // Smaller ones stay cached, and the prefetches would only cost instructions.
 constexpr uint32_t kWide8PrefetchNodes = 512;
 
+// Trees of at most this many nodes are traced as packets whatever the rays (wide8_batch.h).
+constexpr uint32_t kPacketTreeNodes = 8;
+
 struct Wide8View {
     const Node8* nodes = nullptr;
     uint32_t node_count = 0;
     const TriBlock* blocks = nullptr;
     bool prefetch = false;
+    SharedLeafTable shared{};  // the robust packets' shared-vertex leaves, where the tree has them
 };
 
 BBH_HD Wide8View make_wide8_view(const Node8* nodes, uint32_t node_count, const TriBlock* blocks) {
-    return Wide8View{nodes, node_count, blocks, node_count > kWide8PrefetchNodes};
+    return Wide8View{nodes, node_count, blocks, node_count > kWide8PrefetchNodes, SharedLeafTable{}};
 }
 
 namespace detail {

@@ -16,9 +16,6 @@
 #if BBH_AVX2
 namespace bbh {
 
-// Trees of at most this many nodes are traced as packets whatever the rays.
-constexpr uint32_t kPacketTreeNodes = 8;
-
 namespace detail {
 
 inline __m256 pow2_lanes(__m256i k) {  // pow2f of each lane: 2^k built from its bits
@@ -128,7 +125,8 @@ template <bool AnyHit, class Isect>
 void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
                        CounterTotals& totals) {
     using namespace detail;
-    const Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
+    Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
+    w.shared = bvh.wide8_shared;
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);

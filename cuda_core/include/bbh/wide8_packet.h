@@ -117,14 +117,29 @@ inline WatertightPacket make_watertight_packet(const Packet8& p) {
     return wp;
 }
 
+__attribute__((always_inline)) inline void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
+                                                                 Packet8& p, __m256 lanes, __m256 limit,
+                                                                 const Ray* rays);
+
+// The range limit of a leaf's robust tests: each lane's tie_limit(best t) as the leaf is entered,
+// not as each triangle is tested. It is the same test: a nearer hit found in the leaf lowers the
+// best t, and a pair in range of the entry limit but not of the lowered one has t above the
+// lowered best (tie_limit's slack is eight units in the last place, above t's rounding), which
+// nearer_by_prim rejects anyway. Computed once, it keeps the limit's arithmetic out of the
+// chain that runs from one triangle's hits to the next triangle's through the best t.
+inline __m256 robust_leaf_limit(const Packet8& p) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    return _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_andnot_ps(sign, p.t), _mm256_set1_ps(kTieSlack)));
+}
+
 // intersect_robust of one triangle (lane k of block b) against every ray of the packet: the
 // float part in SIMD with its operations in the same order, pairs it cannot decide through
 // intersect_robust itself (its double fallback), so each pair is decided as the one-ray
 // robust walk decides it. Ties at equal t go to the lower triangle index (tie_limit,
 // nearer_by_prim), as there. Branch-free but for the rare undecided pairs, as the fast test.
 __attribute__((always_inline)) inline void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p,
-                                                                          __m256 lanes, const WatertightPacket& wp,
-                                                                          const Ray* rays) {
+                                                                          __m256 lanes, __m256 limit,
+                                                                          const WatertightPacket& wp, const Ray* rays) {
     __m256 A[3], B[3], C[3];  // vertex - origin, per axis
     for (int a = 0; a < 3; ++a) {
         A[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[0][a][k]), p.o[a]);
@@ -134,11 +149,16 @@ __attribute__((always_inline)) inline void intersect_packet_triangle_robust(cons
     const __m256 Ap[3] = {permuted(wp.kx_is, A), permuted(wp.ky_is, A), permuted(wp.kz_is, A)};
     const __m256 Bp[3] = {permuted(wp.kx_is, B), permuted(wp.ky_is, B), permuted(wp.kz_is, B)};
     const __m256 Cp[3] = {permuted(wp.kx_is, C), permuted(wp.ky_is, C), permuted(wp.kz_is, C)};
-    const Watertight8 f = watertight8(A, B, C, Ap, Bp, Cp, wp.sx, wp.sy, wp.sz);
+    take_packet_hits_robust(watertight8(A, B, C, Ap, Bp, Cp, wp.sx, wp.sy, wp.sz), b, k, p, lanes, limit, rays);
+}
+
+// The rest of intersect_packet_triangle_robust once the float part f of triangle (b, k) is
+// known for every ray: decided hits are taken in SIMD, undecided pairs go to intersect_robust.
+// The masks of f need only their sign bits.
+__attribute__((always_inline)) inline void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
+                                                                 Packet8& p, __m256 lanes, __m256 limit,
+                                                                 const Ray* rays) {
     const __m256 todo = _mm256_andnot_ps(f.miss, lanes);  // not proven misses
-    const __m256 sign = _mm256_set1_ps(-0.0f);  // the limit: each lane's tie_limit(best t)
-    const __m256 limit =
-        _mm256_add_ps(p.t, _mm256_mul_ps(_mm256_andnot_ps(sign, p.t), _mm256_set1_ps(kTieSlack)));
     const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), f.det);
     const __m256 t_hit = _mm256_mul_ps(f.tscaled, inv_det);
     const __m256i prim = _mm256_set1_epi32(b.prim[k]);
@@ -168,6 +188,101 @@ __attribute__((always_inline)) inline void intersect_packet_triangle_robust(cons
     p.t = _mm256_load_ps(t); p.u = _mm256_load_ps(u); p.v = _mm256_load_ps(v);
     p.prim = _mm256_load_si256(reinterpret_cast<const __m256i*>(pr));
 }
+
+// A shared-leaf group's vertices and edges as seen by the packet's rays (bbh/shared_leaf.h),
+// with the very operations watertight8 runs per triangle. Per vertex: the sheared x, y, the
+// scaled z (sz * Ap[2]), the coordinate error ea and the magnitude na. Per edge: its function
+// both ways round, whether it is decided, and the decided signs as sign bits (positive,
+// negative, positive again, so that a reversed edge finds its own one slot on).
+struct SharedGroupLanes {
+    int32_t group = -1;  // the group held; -1: none yet
+    __m256 slot[shared_slot::kCount];
+
+    void prepare(const SharedLeafTable& table, int32_t g, const Packet8& p, const WatertightPacket& wp) {
+        using namespace shared_slot;
+        group = g;
+        const SharedGroup& grp = table.groups[g];
+        __m256 *x = slot + kX, *y = slot + kY, *z = slot + kZ, *err = slot + kErr, *mag = slot + kMag;
+        const __m256 sign = _mm256_set1_ps(-0.0f);
+        auto vabs = [&](__m256 v) { return _mm256_andnot_ps(sign, v); };
+        const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
+                     kf = _mm256_set1_ps(detail::kEdgeFloor);
+        const float* vert = table.vertices + 3 * size_t(grp.first_vertex);
+        for (uint32_t i = 0; i < grp.vertex_count; ++i) {
+            const __m256 A[3] = {_mm256_sub_ps(_mm256_set1_ps(vert[3 * i]), p.o[0]),
+                                 _mm256_sub_ps(_mm256_set1_ps(vert[3 * i + 1]), p.o[1]),
+                                 _mm256_sub_ps(_mm256_set1_ps(vert[3 * i + 2]), p.o[2])};
+            const __m256 Az = permuted(wp.kz_is, A);
+            const __m256 xi = _mm256_sub_ps(permuted(wp.kx_is, A), _mm256_mul_ps(wp.sx, Az));
+            const __m256 yi = _mm256_sub_ps(permuted(wp.ky_is, A), _mm256_mul_ps(wp.sy, Az));
+            const __m256 ei = _mm256_mul_ps(kc, _mm256_add_ps(_mm256_add_ps(vabs(A[0]), vabs(A[1])), vabs(A[2])));
+            x[i] = xi;
+            y[i] = yi;
+            z[i] = _mm256_mul_ps(wp.sz, Az);
+            err[i] = ei;
+            mag[i] = _mm256_add_ps(_mm256_add_ps(vabs(xi), vabs(yi)), ei);
+        }
+        const SharedEdge* edge = table.edges + grp.first_edge;
+        for (uint32_t i = 0; i < grp.edge_count; ++i) {
+            const int u = edge[i].from, v = edge[i].to;
+            const __m256 pl = _mm256_mul_ps(x[v], y[u]), pr = _mm256_mul_ps(y[v], x[u]);
+            const __m256 e = _mm256_sub_ps(pl, pr);
+            const __m256 bound = _mm256_add_ps(
+                _mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
+                              _mm256_add_ps(_mm256_mul_ps(mag[u], err[v]), _mm256_mul_ps(mag[v], err[u]))),
+                kf);
+            const __m256 decided = _mm256_cmp_ps(vabs(e), bound, _CMP_GT_OQ);
+            slot[kValue + 2 * i] = e;
+            slot[kValue + 2 * i + 1] = _mm256_xor_ps(e, sign);
+            const __m256 positive = _mm256_andnot_ps(e, decided);
+            slot[kSigns + 3 * i] = positive;
+            slot[kSigns + 3 * i + 1] = _mm256_and_ps(decided, e);
+            slot[kSigns + 3 * i + 2] = positive;
+            slot[kSure + i] = decided;
+        }
+    }
+
+    __m256 at(uint16_t byte_offset) const {
+        return _mm256_load_ps(reinterpret_cast<const float*>(reinterpret_cast<const char*>(slot) + byte_offset));
+    }
+};
+
+// intersect_packet_triangle_robust for every triangle of a leaf in the shared-leaf table, from
+// its group's vertices and edges. A triangle that runs an edge the other way reads its exact
+// negation (the products commute, and a - b = -(b - a) in IEEE arithmetic but for the sign of
+// a zero difference, and a zero edge is never decided), so every pair is decided and rounded as
+// there, in about half the operations.
+inline void intersect_packet_leaf_shared(const SharedLeafTable& table, int32_t leaf_id, const TriBlock* b,
+                                         uint32_t tris, Packet8& p, __m256 lanes, __m256 limit,
+                                         const WatertightPacket& wp, const Ray* rays, SharedGroupLanes& g) {
+    const SharedLeaf& leaf = table.leaves[leaf_id];
+    if (g.group != int32_t(leaf.group)) g.prepare(table, int32_t(leaf.group), p, wp);
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    const __m256 kf = _mm256_set1_ps(detail::kEdgeFloor);
+    auto vabs = [&](__m256 v) { return _mm256_andnot_ps(sign, v); };
+    const SharedTri* tri = table.tris + leaf.first_tri;
+    constexpr uint16_t kNext = shared_slot::kBytes;  // the negative signs follow the positive
+    for (uint32_t i = 0; i < tris; ++i) {
+        const SharedTri& t = tri[i];
+        const __m256 e0 = g.at(t.value[0]), e1 = g.at(t.value[1]), e2 = g.at(t.value[2]);
+        const __m256 pos = _mm256_or_ps(_mm256_or_ps(g.at(t.signs[0]), g.at(t.signs[1])), g.at(t.signs[2]));
+        const __m256 neg = _mm256_or_ps(_mm256_or_ps(g.at(t.signs[0] + kNext), g.at(t.signs[1] + kNext)),
+                                        g.at(t.signs[2] + kNext));
+        const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+        const __m256 ta = _mm256_mul_ps(e0, g.at(t.z[0])), tb = _mm256_mul_ps(e1, g.at(t.z[1])),
+                     tc = _mm256_mul_ps(e2, g.at(t.z[2]));
+        const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
+        const __m256 decided = _mm256_and_ps(
+            _mm256_and_ps(_mm256_and_ps(g.at(t.sure[0]), g.at(t.sure[1])), _mm256_and_ps(g.at(t.sure[2]), finite_lanes(tscaled))),
+            _mm256_and_ps(finite_lanes(det),
+                          _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf, _CMP_GT_OQ)));
+        take_packet_hits_robust(Watertight8{e1, e2, det, tscaled, _mm256_and_ps(pos, neg), decided},
+                                b[i / kWideWidth], int(i % kWideWidth), p, lanes, limit, rays);
+    }
+}
+
+// Robust packets keep a shared-leaf group's lanes while they walk the tree; fast ones nothing.
+struct NoSharedGroupLanes {};
 
 inline __m256 lane_mask(uint32_t bits) {
     const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
@@ -202,6 +317,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     constexpr bool kRobust = Isect::conservative_boxes;
     WatertightPacket wp;
     if constexpr (kRobust) wp = make_watertight_packet(p);
+    std::conditional_t<kRobust, SharedGroupLanes, NoSharedGroupLanes> group_lanes;
     __m256 zero_axis[3];  // robust: lanes whose direction component is exactly 0
     for (int a = 0; a < 3; ++a) zero_axis[a] = _mm256_cmp_ps(p.d[a], _mm256_setzero_ps(), _CMP_EQ_OQ);
     const __m256 any_zero = _mm256_or_ps(_mm256_or_ps(zero_axis[0], zero_axis[1]), zero_axis[2]);
@@ -274,9 +390,17 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
         } else {
             const __m256 act = lane_mask(active);
             const TriBlock* b = w.blocks + child;
-            for (uint32_t i = 0; i < tris; ++i) {
-                if constexpr (kRobust) intersect_packet_triangle_robust(b[i / kWideWidth], int(i % kWideWidth), p, act, wp, rays);
-                else intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), p, act);
+            if constexpr (kRobust) {
+                const __m256 limit = robust_leaf_limit(p);
+                const int32_t shared_leaf = w.shared.leaves ? w.shared.leaf_of_block[child] : -1;
+                if (shared_leaf >= 0) {
+                    intersect_packet_leaf_shared(w.shared, shared_leaf, b, tris, p, act, limit, wp, rays, group_lanes);
+                } else {
+                    for (uint32_t i = 0; i < tris; ++i)
+                        intersect_packet_triangle_robust(b[i / kWideWidth], int(i % kWideWidth), p, act, limit, wp, rays);
+                }
+            } else {
+                for (uint32_t i = 0; i < tris; ++i) intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), p, act);
             }
             if constexpr (AnyHit) {
                 done |= active & uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
