@@ -1,6 +1,7 @@
 #include "wide_builder.h"
 
 #include <algorithm>
+#include <array>
 
 namespace bbh {
 namespace {
@@ -22,13 +23,15 @@ template <class Tree, class NodeT, int Width>
 class Collapser {
     static constexpr int kWideWidth = Width;  // children per node (triangle blocks stay 4-wide)
     static constexpr int kBlockWidth = bbh::kWideWidth;
+    // Triangles one leaf test step takes: two blocks per AVX step on the 8-wide layout, one
+    // block per SSE step on the 4-wide one.
+    static constexpr uint32_t kStepTris = Width == 8 ? 2 * kBlockWidth : kBlockWidth;
 
 public:
-    Collapser(const BuiltTree& tree, Tree& out) : bin_(tree), out_(out) {}
+    Collapser(const BuiltTree& tree, Tree& out) : bin_(tree), out_(out) { plan(); }
 
     // Emits the wide node for the binary node `index` (and its subtree); returns its index.
-    // Children are gathered by repeatedly opening the inner child with the largest surface
-    // area, the one most likely to be entered, until there are four.
+    // Its children are the cut of the binary subtree below `index` that plan() found cheapest.
     int32_t emit(int32_t index) {
         int32_t kids[kWideWidth];
         int count = 0;
@@ -36,20 +39,9 @@ public:
         if (n.is_leaf()) {
             kids[count++] = index;  // only for a tree that is one leaf
         } else {
-            kids[count++] = index + 1;
-            kids[count++] = n.right;
-        }
-        while (count < kWideWidth) {
-            int best = -1;
-            float best_area = -1.0f;
-            for (int k = 0; k < count; ++k) {
-                const Node& c = bin_.nodes[kids[k]];
-                if (!c.is_leaf() && c.box.half_area() > best_area) { best = k; best_area = c.box.half_area(); }
-            }
-            if (best < 0) break;
-            const int32_t opened = kids[best];
-            kids[best] = opened + 1;
-            kids[count++] = bin_.nodes[opened].right;
+            const int left = root_split(index);
+            cut(index + 1, left, kids, count);
+            cut(n.right, kWideWidth - left, kids, count);
         }
         const int32_t self = int32_t(out_.nodes.size());
         out_.nodes.push_back(empty_node());
@@ -69,6 +61,70 @@ public:
             w.leaf_tris[k] = tris;
         }
         return self;
+    }
+
+private:
+    // Which binary nodes become the wide nodes' children: for every binary subtree, the cut
+    // into at most i slots (i = 1 .. Width) of least SAH cost, by dynamic programming bottom up
+    // (in the manner of Ylitie, Karras and Laine 2017, without their merging of leaves: merged
+    // leaves test more triangles per ray, which was slower here). A slot costs its box's area
+    // times what entering it costs: one wide node visit plus its own children's cut, or the
+    // leaf's test steps. cost_[n][i - 1] is that least cost; left_[n][i - 1] the slots the left
+    // child gets in it, 0 where n itself is the one slot. Against the greedy collapse (open the
+    // largest child until the node is full): the same hits, fewer and fuller wide nodes (the
+    // bunny's 8-wide layout 10 % smaller) and a faster bunny (README, throughput).
+    void plan() {
+        const size_t n = bin_.nodes.size();
+        cost_.assign(n, {});
+        left_.assign(n, {});
+        for (size_t i = n; i-- > 0;) {  // pre-order: children come after their parent
+            const Node& b = bin_.nodes[i];
+            const float area = b.box.half_area();
+            auto& cost = cost_[i];
+            auto& left = left_[i];
+            if (b.is_leaf()) {
+                cost.fill(area * float((b.count + kStepTris - 1) / kStepTris));
+                left.fill(0);
+                continue;
+            }
+            cost[0] = area + children_cut(i).cost;  // its own wide node
+            left[0] = 0;
+            for (int slots = 2; slots <= kWideWidth; ++slots) {
+                cost[slots - 1] = cost[slots - 2];
+                left[slots - 1] = left[slots - 2];
+                for (int l = 1; l < slots; ++l) {
+                    const float c = cost_[i + 1][l - 1] + cost_[b.right][slots - l - 1];
+                    if (c < cost[slots - 1]) { cost[slots - 1] = c; left[slots - 1] = int8_t(l); }
+                }
+            }
+        }
+    }
+
+    struct Split {
+        float cost;
+        int left;  // slots of the left child
+    };
+    // The cheapest cut of inner node i's two children into Width slots (i opened).
+    Split children_cut(size_t i) const {
+        const Node& b = bin_.nodes[i];
+        Split best{kInf, 1};
+        for (int l = 1; l < kWideWidth; ++l) {
+            const float c = cost_[i + 1][l - 1] + cost_[b.right][kWideWidth - l - 1];
+            if (c < best.cost) best = Split{c, l};
+        }
+        return best;
+    }
+    int root_split(int32_t index) const { return children_cut(size_t(index)).left; }
+
+    // Appends subtree `index`'s planned cut into at most `slots` children.
+    void cut(int32_t index, int slots, int32_t* kids, int& count) const {
+        const int left = left_[index][slots - 1];
+        if (left == 0) {
+            kids[count++] = index;
+            return;
+        }
+        cut(index + 1, left, kids, count);
+        cut(bin_.nodes[index].right, slots - left, kids, count);
     }
 
 private:
@@ -98,6 +154,8 @@ private:
 
     const BuiltTree& bin_;
     Tree& out_;
+    std::vector<std::array<float, kWideWidth>> cost_;
+    std::vector<std::array<int8_t, kWideWidth>> left_;
 };
 
 // binary_per_wide: binary nodes per wide node, for the reservation (an estimate); triangle
