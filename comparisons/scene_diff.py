@@ -76,7 +76,10 @@ def _pi_to_arrays(mi, dr, pi, ray, id_to_index: dict, is_mesh: np.ndarray) -> Hi
     shape = np.array([id_to_index.get(int(i), -1) for i in ids], np.int64) if n else np.zeros(0, np.int64)
     shape = np.where(valid, shape, -1)
     prim = np.where(valid, _np(pi.prim_index).astype(np.int64), -1)
-    uv = np.array(pi.prim_uv, dtype=np.float64).reshape(2, -1)
+    # prim_uv is undefined where the ray missed: its lanes may hold any bits, signalling NaNs
+    # included, whose widening numpy reports as an invalid cast. Only valid lanes are kept below.
+    with np.errstate(invalid="ignore"):
+        uv = np.array(pi.prim_uv, dtype=np.float64).reshape(2, -1)
     si = pi.compute_surface_interaction(ray, mi.RayFlags.All, pi.is_valid())
     nrm = _vec_np(si.n, n).astype(np.float64)
     d = _vec_np(ray.d, n).astype(np.float64)

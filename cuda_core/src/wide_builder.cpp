@@ -127,7 +127,6 @@ private:
         cut(bin_.nodes[index].right, slots - left, kids, count);
     }
 
-private:
     static NodeT empty_node() {
         NodeT w;
         clear(w);
