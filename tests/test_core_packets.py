@@ -157,6 +157,17 @@ def test_packets_can_be_turned_off_from_the_environment():
     assert out == "False"
 
 
+def _robust_one_ray(bvh: bbh.BBH, o: np.ndarray, d: np.ndarray, any_hit: bool = False) -> bbh.Hits:
+    """The robust one-ray walk's hits: packets off for the call."""
+    from bbh.core import set_packets
+
+    before = set_packets(False)
+    try:
+        return bvh.trace(o, d, traversal="wide8", robust=True, any_hit=any_hit)
+    finally:
+        set_packets(before)
+
+
 @pytest.mark.parametrize("mesh", MESHES)
 @pytest.mark.parametrize("any_hit", [False, True])
 def test_robust_packets_match_the_robust_one_ray_path(mesh, any_hit, restore_isa):
@@ -165,8 +176,6 @@ def test_robust_packets_match_the_robust_one_ray_path(mesh, any_hit, restore_isa
     walk does: with packets off (and in counting mode, which never takes them) the hits are
     the same. Camera rays (coherent: packets on every mesh) and, on the one-node icosahedron,
     the article's rays, plus rays along the axes (zero direction components)."""
-    from bbh.core import set_packets
-
     v, f = mesh_arrays(mesh)
     o, d = camera_rays(v)
     if mesh == "ico":
@@ -176,11 +185,7 @@ def test_robust_packets_match_the_robust_one_ray_path(mesh, any_hit, restore_isa
         oc = v.mean(axis=0) - 3.0 * axis * float(np.ptp(v, axis=0).max()) + 0.01 * np.arange(48)[:, None] % 0.07
         o, d = np.concatenate([o, oa, oc.astype(np.float32)]), np.concatenate([d, da, axis])
     bvh = bbh.BBH(v, f, builder="sah")
-    before = set_packets(False)
-    try:
-        one_ray = bvh.trace(o, d, traversal="wide8", robust=True, any_hit=any_hit)
-    finally:
-        set_packets(before)
+    one_ray = _robust_one_ray(bvh, o, d, any_hit)
     assert one_ray.hit.mean() > 0.2
     for name in supported_isas():
         set_isa(name)
@@ -226,18 +231,12 @@ def test_robust_packets_with_shared_vertices_match_the_one_ray_path(name, restor
     triangles that use it; each pair must still be decided and rounded bitwise as the
     triangle-by-triangle test decides it, undecided pairs (rays through vertices and edges)
     and degenerate triangles included."""
-    from bbh.core import set_packets
-
     v, f = _small_meshes()[name]
     oa, da = bbh.rays.article_rays(v, 4000)
     ov, dv = _vertex_and_edge_rays(v, f)
     o, d = np.concatenate([oa, ov]), np.concatenate([da, dv])
     bvh = bbh.BBH(v, f, builder="sah")
-    before = set_packets(False)
-    try:
-        one_ray = bvh.trace(o, d, traversal="wide8", robust=True)
-    finally:
-        set_packets(before)
+    one_ray = _robust_one_ray(bvh, o, d)
     assert one_ray.hit.mean() > 0.5
     for isa_name in supported_isas():
         set_isa(isa_name)

@@ -227,55 +227,95 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
 // eight rays (the robust packets of wide8_packet.h). A, B, C: vertex - origin per axis; Ap, Bp,
 // Cp: the same as (kx, ky, kz) of each pair's ray. The operations and their order are those of
 // intersect_robust, so each pair's edges, bounds and decisions round exactly as there. miss: the
-// decided edges prove a miss; decided: every edge decided and t's products in range (the float
-// answer stands); the others go to intersect_robust's double fallback.
+// decided edges prove a miss (in the sign bit only, all that movemask and blendv read); decided:
+// every edge decided and t's products in range (the float answer stands); the others go to
+// intersect_robust's double fallback.
 struct Watertight8 {
     __m256 e1, e2, det, tscaled, miss, decided;
 };
+
+// The steps of watertight8, also run on their own by the robust packets' shared-vertex leaves
+// (wide8_packet.h), which shear each vertex and evaluate each edge once for all its triangles.
+// One vertex as the rays see it: sheared x, y, its coordinate error (intersect_robust's ea)
+// and its magnitude |x| + |y| + error (na). Its scaled z (sz * P[kz]) only enters t, after the
+// edges: computed there, it keeps the edges' registers free.
+struct WatertightVertex8 {
+    __m256 x, y, err, mag;
+};
+
+// P: vertex - origin per axis (unpermuted); Pp: the same as (kx, ky, kz) of each pair's ray.
+__attribute__((always_inline)) inline WatertightVertex8 watertight_vertex8(const __m256 P[3], const __m256 Pp[3],
+                                                                         __m256 sx, __m256 sy) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+    WatertightVertex8 v;
+    v.x = _mm256_sub_ps(Pp[0], _mm256_mul_ps(sx, Pp[2]));
+    v.y = _mm256_sub_ps(Pp[1], _mm256_mul_ps(sy, Pp[2]));
+    v.err = _mm256_mul_ps(_mm256_set1_ps(detail::kCoordErr),
+                          _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])));
+    v.mag = _mm256_add_ps(_mm256_add_ps(vabs(v.x), vabs(v.y)), v.err);
+    return v;
+}
+
+// The edge function from -> to (to.x from.y - to.y from.x) and whether its sign is decided
+// (|e| above its error bound). The bound is symmetric in the two vertices, and the edge run the
+// other way is the exact negation, so a shared edge is decided alike by both its triangles.
+struct WatertightEdge8 {
+    __m256 value, decided;
+};
+
+__attribute__((always_inline)) inline WatertightEdge8 watertight_edge8(const WatertightVertex8& from,
+                                                                     const WatertightVertex8& to) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+    const __m256 pl = _mm256_mul_ps(to.x, from.y), pr = _mm256_mul_ps(to.y, from.x);
+    const __m256 e = _mm256_sub_ps(pl, pr);
+    const __m256 bound = _mm256_add_ps(
+        _mm256_add_ps(_mm256_mul_ps(_mm256_set1_ps(detail::kProductErr), _mm256_add_ps(vabs(pl), vabs(pr))),
+                      _mm256_add_ps(_mm256_mul_ps(from.mag, to.err), _mm256_mul_ps(to.mag, from.err))),
+        _mm256_set1_ps(detail::kEdgeFloor));
+    return WatertightEdge8{e, _mm256_cmp_ps(vabs(e), bound, _CMP_GT_OQ)};
+}
+
+// A decided edge's sign, in the sign bit only: a decided edge is neither zero nor NaN, so its
+// sign bit says whether it is negative.
+__attribute__((always_inline)) inline __m256 surely_positive(const WatertightEdge8& e) {
+    return _mm256_andnot_ps(e.value, e.decided);
+}
+__attribute__((always_inline)) inline __m256 surely_negative(const WatertightEdge8& e) {
+    return _mm256_and_ps(e.decided, e.value);
+}
+
+// A triangle from its edges e0 = (b, c), e1 = (c, a), e2 = (a, b), their decided masks s0..s2,
+// the proven-miss mask (one edge surely positive, one surely negative) and its vertices' scaled
+// z (za, zb, zc).
+__attribute__((always_inline)) inline Watertight8 watertight_triangle8(__m256 e0, __m256 e1, __m256 e2, __m256 s0,
+                                                                     __m256 s1, __m256 s2, __m256 miss, __m256 za,
+                                                                     __m256 zb, __m256 zc) {
+    const __m256 sign = _mm256_set1_ps(-0.0f);
+    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
+    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
+    const __m256 ta = _mm256_mul_ps(e0, za), tb = _mm256_mul_ps(e1, zb), tc = _mm256_mul_ps(e2, zc);
+    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
+    const __m256 decided = _mm256_and_ps(
+        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
+        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)),
+                                                       _mm256_set1_ps(detail::kEdgeFloor), _CMP_GT_OQ)));
+    return Watertight8{e1, e2, det, tscaled, miss, decided};
+}
 
 // Inlined by force: as a call it returned its struct through memory (robust packets 8 % slower).
 __attribute__((always_inline)) inline Watertight8 watertight8(const __m256 A[3], const __m256 B[3], const __m256 C[3],
                                                               const __m256 Ap[3], const __m256 Bp[3],
                                                               const __m256 Cp[3], __m256 sx, __m256 sy, __m256 sz) {
-    const __m256 sign = _mm256_set1_ps(-0.0f);
-    auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
-    const __m256 ax = _mm256_sub_ps(Ap[0], _mm256_mul_ps(sx, Ap[2])), ay = _mm256_sub_ps(Ap[1], _mm256_mul_ps(sy, Ap[2]));
-    const __m256 bx = _mm256_sub_ps(Bp[0], _mm256_mul_ps(sx, Bp[2])), by = _mm256_sub_ps(Bp[1], _mm256_mul_ps(sy, Bp[2]));
-    const __m256 cx = _mm256_sub_ps(Cp[0], _mm256_mul_ps(sx, Cp[2])), cy = _mm256_sub_ps(Cp[1], _mm256_mul_ps(sy, Cp[2]));
-    const __m256 p0l = _mm256_mul_ps(cx, by), p0r = _mm256_mul_ps(cy, bx);
-    const __m256 p1l = _mm256_mul_ps(ax, cy), p1r = _mm256_mul_ps(ay, cx);
-    const __m256 p2l = _mm256_mul_ps(bx, ay), p2r = _mm256_mul_ps(by, ax);
-    const __m256 e0 = _mm256_sub_ps(p0l, p0r), e1 = _mm256_sub_ps(p1l, p1r), e2 = _mm256_sub_ps(p2l, p2r);
-    const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
-                 kf = _mm256_set1_ps(detail::kEdgeFloor);
-    auto l1 = [&](const __m256* P) { return _mm256_add_ps(_mm256_add_ps(vabs(P[0]), vabs(P[1])), vabs(P[2])); };
-    const __m256 ea = _mm256_mul_ps(kc, l1(A)), eb = _mm256_mul_ps(kc, l1(B)), ec = _mm256_mul_ps(kc, l1(C));
-    const __m256 na = _mm256_add_ps(_mm256_add_ps(vabs(ax), vabs(ay)), ea);
-    const __m256 nb = _mm256_add_ps(_mm256_add_ps(vabs(bx), vabs(by)), eb);
-    const __m256 nc = _mm256_add_ps(_mm256_add_ps(vabs(cx), vabs(cy)), ec);
-    auto bound = [&](__m256 pl, __m256 pr, __m256 n1, __m256 e1_, __m256 n2, __m256 e2_) {
-        return _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
-                                           _mm256_add_ps(_mm256_mul_ps(n1, e1_), _mm256_mul_ps(n2, e2_))), kf);
-    };
-    const __m256 s0 = _mm256_cmp_ps(vabs(e0), bound(p0l, p0r, nb, ec, nc, eb), _CMP_GT_OQ);
-    const __m256 s1 = _mm256_cmp_ps(vabs(e1), bound(p1l, p1r, nc, ea, na, ec), _CMP_GT_OQ);
-    const __m256 s2 = _mm256_cmp_ps(vabs(e2), bound(p2l, p2r, na, eb, nb, ea), _CMP_GT_OQ);
-    const __m256 zero = _mm256_setzero_ps();
-    const __m256 pos = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_GT_OQ)),
-                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_GT_OQ))),
-                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_GT_OQ)));
-    const __m256 neg = _mm256_or_ps(_mm256_or_ps(_mm256_and_ps(s0, _mm256_cmp_ps(e0, zero, _CMP_LT_OQ)),
-                                                 _mm256_and_ps(s1, _mm256_cmp_ps(e1, zero, _CMP_LT_OQ))),
-                                    _mm256_and_ps(s2, _mm256_cmp_ps(e2, zero, _CMP_LT_OQ)));
-    const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
-    const __m256 ta = _mm256_mul_ps(e0, _mm256_mul_ps(sz, Ap[2])), tb = _mm256_mul_ps(e1, _mm256_mul_ps(sz, Bp[2])),
-                 tc = _mm256_mul_ps(e2, _mm256_mul_ps(sz, Cp[2]));
-    const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
-    const __m256 decided = _mm256_and_ps(
-        _mm256_and_ps(_mm256_and_ps(s0, s1), _mm256_and_ps(s2, finite_lanes(tscaled))),
-        _mm256_and_ps(finite_lanes(det), _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf,
-                                                 _CMP_GT_OQ)));
-    return Watertight8{e1, e2, det, tscaled, _mm256_and_ps(pos, neg), decided};
+    const WatertightVertex8 a = watertight_vertex8(A, Ap, sx, sy), b = watertight_vertex8(B, Bp, sx, sy),
+                            c = watertight_vertex8(C, Cp, sx, sy);
+    const WatertightEdge8 e0 = watertight_edge8(b, c), e1 = watertight_edge8(c, a), e2 = watertight_edge8(a, b);
+    const __m256 pos = _mm256_or_ps(_mm256_or_ps(surely_positive(e0), surely_positive(e1)), surely_positive(e2));
+    const __m256 neg = _mm256_or_ps(_mm256_or_ps(surely_negative(e0), surely_negative(e1)), surely_negative(e2));
+    return watertight_triangle8(e0.value, e1.value, e2.value, e0.decided, e1.decided, e2.decided,
+                                _mm256_and_ps(pos, neg), _mm256_mul_ps(sz, Ap[2]), _mm256_mul_ps(sz, Bp[2]),
+                                _mm256_mul_ps(sz, Cp[2]));
 }
 
 // intersect_robust's range test of a decided pair, tmin < t < tmax in scaled form.

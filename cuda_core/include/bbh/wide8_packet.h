@@ -190,10 +190,10 @@ __attribute__((always_inline)) inline void take_packet_hits_robust(const Waterti
 }
 
 // A shared-leaf group's vertices and edges as seen by the packet's rays (bbh/shared_leaf.h),
-// with the very operations watertight8 runs per triangle. Per vertex: the sheared x, y, the
-// scaled z (sz * Ap[2]), the coordinate error ea and the magnitude na. Per edge: its function
-// both ways round, whether it is decided, and the decided signs as sign bits (positive,
-// negative, positive again, so that a reversed edge finds its own one slot on).
+// by watertight8's own steps (watertight_vertex8, watertight_edge8). Per vertex its
+// WatertightVertex8 and scaled z; per edge its function both ways round, whether it is decided, and the
+// decided signs as sign bits (positive, negative, positive again, so that a reversed edge finds
+// its own one slot on).
 struct SharedGroupLanes {
     int32_t group = -1;  // the group held; -1: none yet
     __m256 slot[shared_slot::kCount];
@@ -202,43 +202,33 @@ struct SharedGroupLanes {
         using namespace shared_slot;
         group = g;
         const SharedGroup& grp = table.groups[g];
-        __m256 *x = slot + kX, *y = slot + kY, *z = slot + kZ, *err = slot + kErr, *mag = slot + kMag;
-        const __m256 sign = _mm256_set1_ps(-0.0f);
-        auto vabs = [&](__m256 v) { return _mm256_andnot_ps(sign, v); };
-        const __m256 kc = _mm256_set1_ps(detail::kCoordErr), kp = _mm256_set1_ps(detail::kProductErr),
-                     kf = _mm256_set1_ps(detail::kEdgeFloor);
         const float* vert = table.vertices + 3 * size_t(grp.first_vertex);
         for (uint32_t i = 0; i < grp.vertex_count; ++i) {
             const __m256 A[3] = {_mm256_sub_ps(_mm256_set1_ps(vert[3 * i]), p.o[0]),
                                  _mm256_sub_ps(_mm256_set1_ps(vert[3 * i + 1]), p.o[1]),
                                  _mm256_sub_ps(_mm256_set1_ps(vert[3 * i + 2]), p.o[2])};
-            const __m256 Az = permuted(wp.kz_is, A);
-            const __m256 xi = _mm256_sub_ps(permuted(wp.kx_is, A), _mm256_mul_ps(wp.sx, Az));
-            const __m256 yi = _mm256_sub_ps(permuted(wp.ky_is, A), _mm256_mul_ps(wp.sy, Az));
-            const __m256 ei = _mm256_mul_ps(kc, _mm256_add_ps(_mm256_add_ps(vabs(A[0]), vabs(A[1])), vabs(A[2])));
-            x[i] = xi;
-            y[i] = yi;
-            z[i] = _mm256_mul_ps(wp.sz, Az);
-            err[i] = ei;
-            mag[i] = _mm256_add_ps(_mm256_add_ps(vabs(xi), vabs(yi)), ei);
+            const __m256 Ap[3] = {permuted(wp.kx_is, A), permuted(wp.ky_is, A), permuted(wp.kz_is, A)};
+            const WatertightVertex8 v = watertight_vertex8(A, Ap, wp.sx, wp.sy);
+            slot[kX + i] = v.x;
+            slot[kY + i] = v.y;
+            slot[kZ + i] = _mm256_mul_ps(wp.sz, Ap[2]);
+            slot[kErr + i] = v.err;
+            slot[kMag + i] = v.mag;
         }
+        auto vertex = [&](int i) {
+            return WatertightVertex8{slot[kX + i], slot[kY + i], slot[kErr + i], slot[kMag + i]};
+        };
+        const __m256 sign = _mm256_set1_ps(-0.0f);
         const SharedEdge* edge = table.edges + grp.first_edge;
         for (uint32_t i = 0; i < grp.edge_count; ++i) {
-            const int u = edge[i].from, v = edge[i].to;
-            const __m256 pl = _mm256_mul_ps(x[v], y[u]), pr = _mm256_mul_ps(y[v], x[u]);
-            const __m256 e = _mm256_sub_ps(pl, pr);
-            const __m256 bound = _mm256_add_ps(
-                _mm256_add_ps(_mm256_mul_ps(kp, _mm256_add_ps(vabs(pl), vabs(pr))),
-                              _mm256_add_ps(_mm256_mul_ps(mag[u], err[v]), _mm256_mul_ps(mag[v], err[u]))),
-                kf);
-            const __m256 decided = _mm256_cmp_ps(vabs(e), bound, _CMP_GT_OQ);
-            slot[kValue + 2 * i] = e;
-            slot[kValue + 2 * i + 1] = _mm256_xor_ps(e, sign);
-            const __m256 positive = _mm256_andnot_ps(e, decided);
+            const WatertightEdge8 e = watertight_edge8(vertex(edge[i].from), vertex(edge[i].to));
+            slot[kValue + 2 * i] = e.value;
+            slot[kValue + 2 * i + 1] = _mm256_xor_ps(e.value, sign);
+            const __m256 positive = surely_positive(e);
             slot[kSigns + 3 * i] = positive;
-            slot[kSigns + 3 * i + 1] = _mm256_and_ps(decided, e);
+            slot[kSigns + 3 * i + 1] = surely_negative(e);
             slot[kSigns + 3 * i + 2] = positive;
-            slot[kSure + i] = decided;
+            slot[kSure + i] = e.decided;
         }
     }
 
@@ -257,27 +247,18 @@ inline void intersect_packet_leaf_shared(const SharedLeafTable& table, int32_t l
                                          const WatertightPacket& wp, const Ray* rays, SharedGroupLanes& g) {
     const SharedLeaf& leaf = table.leaves[leaf_id];
     if (g.group != int32_t(leaf.group)) g.prepare(table, int32_t(leaf.group), p, wp);
-    const __m256 sign = _mm256_set1_ps(-0.0f);
-    const __m256 kf = _mm256_set1_ps(detail::kEdgeFloor);
-    auto vabs = [&](__m256 v) { return _mm256_andnot_ps(sign, v); };
     const SharedTri* tri = table.tris + leaf.first_tri;
     constexpr uint16_t kNext = shared_slot::kBytes;  // the negative signs follow the positive
     for (uint32_t i = 0; i < tris; ++i) {
         const SharedTri& t = tri[i];
-        const __m256 e0 = g.at(t.value[0]), e1 = g.at(t.value[1]), e2 = g.at(t.value[2]);
         const __m256 pos = _mm256_or_ps(_mm256_or_ps(g.at(t.signs[0]), g.at(t.signs[1])), g.at(t.signs[2]));
         const __m256 neg = _mm256_or_ps(_mm256_or_ps(g.at(t.signs[0] + kNext), g.at(t.signs[1] + kNext)),
                                         g.at(t.signs[2] + kNext));
-        const __m256 det = _mm256_add_ps(_mm256_add_ps(e0, e1), e2);
-        const __m256 ta = _mm256_mul_ps(e0, g.at(t.z[0])), tb = _mm256_mul_ps(e1, g.at(t.z[1])),
-                     tc = _mm256_mul_ps(e2, g.at(t.z[2]));
-        const __m256 tscaled = _mm256_add_ps(_mm256_add_ps(ta, tb), tc);
-        const __m256 decided = _mm256_and_ps(
-            _mm256_and_ps(_mm256_and_ps(g.at(t.sure[0]), g.at(t.sure[1])), _mm256_and_ps(g.at(t.sure[2]), finite_lanes(tscaled))),
-            _mm256_and_ps(finite_lanes(det),
-                          _mm256_cmp_ps(_mm256_add_ps(_mm256_add_ps(vabs(ta), vabs(tb)), vabs(tc)), kf, _CMP_GT_OQ)));
-        take_packet_hits_robust(Watertight8{e1, e2, det, tscaled, _mm256_and_ps(pos, neg), decided},
-                                b[i / kWideWidth], int(i % kWideWidth), p, lanes, limit, rays);
+        take_packet_hits_robust(
+            watertight_triangle8(g.at(t.value[0]), g.at(t.value[1]), g.at(t.value[2]), g.at(t.sure[0]),
+                                 g.at(t.sure[1]), g.at(t.sure[2]), _mm256_and_ps(pos, neg), g.at(t.z[0]),
+                                 g.at(t.z[1]), g.at(t.z[2])),
+            b[i / kWideWidth], int(i % kWideWidth), p, lanes, limit, rays);
     }
 }
 
