@@ -49,9 +49,9 @@ if(NOT BBH_SIMD)
 elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
   target_sources(bbh_cpu PRIVATE cuda_core/src/isa/isa_avx2.cpp cuda_core/src/isa/isa_avx512.cpp)
   set_source_files_properties(cuda_core/src/isa/isa_avx2.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mpopcnt")
+    COMPILE_OPTIONS "-mavx2;-mfma;-mpopcnt")
   set_source_files_properties(cuda_core/src/isa/isa_avx512.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mpopcnt;-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq")
+    COMPILE_OPTIONS "-mavx2;-mfma;-mpopcnt;-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq")
   target_compile_definitions(bbh_cpu PUBLIC BBH_WITH_AVX)
 endif()
 if(BBH_SANITIZE)

@@ -128,6 +128,61 @@ def test_any_hit_packets_find_a_hit_exactly_when_there_is_one(mesh, restore_isa)
             assert h.hit[0] and h.t[0] == anyh.t[i], (name, i)
 
 
+@pytest.mark.parametrize("mesh", ["bunny", "suzanne"])
+@pytest.mark.parametrize("any_hit", [False, True])
+def test_interleaved_walks_match_the_one_ray_path(mesh, any_hit, restore_isa):
+    """On trees that outgrow the caches (the bunny's) fast-mode rays of incoherent groups are
+    traced two at a time, a walk that ends taking the next queued ray, the walks paused across
+    the coherent groups between (wide8_walks.h; Suzanne's rays go one by one): each ray must
+    still get bitwise its one-ray hit, with lanes off, odd batch sizes and group tails."""
+    v, f = mesh_arrays(mesh)
+    oa, da = bbh.article_rays(v, 3001, seed=11)
+    parts = [(oa[:1203], da[:1203]), (oa[1203:], da[1203:])]
+    if not any_hit:  # coherent groups between the incoherent ones (their any-hit may differ)
+        oc, dc = camera_rays(v, 40, 20)
+        parts.insert(1, (oc, dc))
+    o = np.concatenate([p[0] for p in parts])
+    d = np.concatenate([p[1] for p in parts])
+    active = np.random.default_rng(2).random(len(o)) > 0.15
+    bvh = bbh.BBH(v, f, builder="sah")
+    # counting mode: one ray at a time, never packets or interleaved walks
+    one_ray = bvh.trace(o, d, traversal="wide8", counters=True, any_hit=any_hit, active=active)
+    assert one_ray.hit.mean() > 0.4
+    for name in supported_isas():
+        set_isa(name)
+        assert_bitwise(bvh.trace(o, d, traversal="wide8", any_hit=any_hit, active=active), one_ray, f"{mesh}/{name}")
+        tail = bvh.trace(o[:13], d[:13], traversal="wide8", any_hit=any_hit)  # one group and a tail
+        assert_bitwise(tail, bvh.trace(o[:13], d[:13], traversal="wide8", counters=True, any_hit=any_hit), name)
+
+
+@pytest.mark.parametrize("mesh", ["suzanne", "bunny"])
+def test_fused_and_unfused_slab_tests_agree_on_every_path(mesh, restore_isa):
+    """Fast mode's 8-wide slab test is one fused multiply-subtract per plane, except for rays
+    whose o * inv overflows in the tree's frame (exact zero direction components: inv = 2^126),
+    which keep (plane - o) * inv (Box8Ray::fused). Groups mixing both kinds, coherent (packets
+    blending the two per lane) and not (one-ray walks), must give bitwise the one-ray walk's hits
+    on every ISA, and brute force's."""
+    v, f = mesh_arrays(mesh)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    rng = np.random.default_rng(4)
+    n = 4096
+    o = np.empty((n, 3), np.float32)
+    o[:, :2] = lo[:2] + rng.random((n, 2)) * (hi[:2] - lo[:2])
+    o[:, 2] = hi[2] + 0.5 * (hi[2] - lo[2])
+    d = np.zeros((n, 3), np.float32)
+    d[:, 2] = -1.0
+    tilted = np.arange(n) % 2 == 1  # every other ray: no zero component (fused)
+    d[tilted, :2] = rng.normal(scale=0.05, size=(int(tilted.sum()), 2))
+    d[n // 2:] = np.where(tilted[n // 2:, None], rng.normal(size=(n // 2, 3)), d[n // 2:])  # incoherent half
+    bvh = bbh.BBH(v, f, builder="sah")
+    one_ray = bvh.trace(o, d, traversal="wide8", counters=True)
+    assert one_ray.hit[~tilted].mean() > 0.2 and one_ray.hit[tilted].mean() > 0.1
+    for name in supported_isas():
+        set_isa(name)
+        assert_bitwise(bvh.trace(o, d, traversal="wide8"), one_ray, f"{mesh}/{name}")
+    assert_same_closest_hits(one_ray, bbh.brute_force(v, f, o, d), mesh)
+
+
 def test_turning_packets_off_gives_the_same_hits():
     from bbh.core import packets, set_packets
     from bbh.rays import camera_rays as pinhole

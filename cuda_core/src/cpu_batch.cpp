@@ -41,7 +41,7 @@ const IsaEntry& isa_entry(Isa isa) {
 bool cpu_has(Isa isa) {
 #if defined(BBH_WITH_AVX) && (defined(__x86_64__) || defined(__i386__)) && defined(__GNUC__)
     __builtin_cpu_init();
-    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("popcnt");
+    const bool avx2 = __builtin_cpu_supports("avx2") && __builtin_cpu_supports("fma") && __builtin_cpu_supports("popcnt");
     if (isa == Isa::Avx2) return avx2;
     if (isa == Isa::Avx512)
         return avx2 && __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512vl") &&

@@ -12,7 +12,7 @@ namespace bbh {
 enum class Isa : int {
     Scalar = 0,   // the portable loops the CUDA device runs (src/isa/isa_scalar.cpp, no SIMD)
     Default = 1,  // the default build of cpu_batch.cpp (x86-64: SSE2 for the 4-wide layout)
-    Avx2 = 2,     // 8-wide traversal with AVX2
+    Avx2 = 2,     // 8-wide traversal with AVX2 and FMA (every AVX2 CPU has both)
     Avx512 = 3,   // 8-wide traversal with AVX-512 (VL) encodings and mask registers
 };
 constexpr int kIsaCount = 4;

@@ -4,8 +4,12 @@
 
 #if defined(__CUDACC__)
 #define BBH_HD __host__ __device__ __forceinline__
+#define BBH_HD_INLINED BBH_HD
 #else
 #define BBH_HD inline
+// For the few helpers of the traversal loops that must stay in their loop: left to the
+// compiler's size heuristics, the choice moves as code is added elsewhere in the unit.
+#define BBH_HD_INLINED __attribute__((always_inline)) inline
 #endif
 
 namespace bbh {

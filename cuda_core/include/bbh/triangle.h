@@ -64,7 +64,8 @@ BBH_HD WatertightRay<Real> make_watertight_ray(Vec3T<Real> o, Vec3T<Real> d, Rea
 // 2D edge function of the sheared vertices; a and b are (x, y) pairs. Written as one
 // difference of two products so that the edge (b, a) of the neighbouring triangle gives
 // exactly the negated value (IEEE products and sums commute; no FMA contraction: the CPU
-// build does not use FMA and the CUDA build is compiled with --fmad=false).
+// build passes -ffp-contract=off, its one FMA being the fast 8-wide slab test's explicit
+// fused_slab, and the CUDA build is compiled with --fmad=false).
 template <typename Real>
 BBH_HD Real edge_function(Real ax, Real ay, Real bx, Real by) { return bx * ay - by * ax; }
 

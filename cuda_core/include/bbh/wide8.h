@@ -60,14 +60,32 @@ namespace detail {
 // Per-ray constants of the 8-wide box test. The near plane of an axis is lo when the ray
 // heads towards +axis and hi otherwise, so (near - o) * inv is min(t0, t1) of the two slab
 // distances exactly (rounding is monotone) and the per-axis min/max disappear.
+//
+// Fast mode takes each plane's distance as one fused multiply-subtract, plane * inv - o * inv
+// (o * inv per ray), where the ray allows it (fused): every o * inv finite. That rounds once
+// where (plane - o) * inv rounds twice, and both are as far from the exact distance (within
+// an ulp of the larger of plane and o, times inv); a zero direction component (inv = +-2^126,
+// safe_inverse) makes o * inv exact, so such planes come out exactly as before. Rays far
+// enough out for an o * inv to overflow, and robust mode (whose slab padding is derived for
+// the unfused form), keep (plane - o) * inv.
 struct Box8Ray {
     int near_off[3], far_off[3];  // float offsets into the node: a * 8 (+ 24 for hi)
     uint32_t zero_axes;           // robust mode: axes whose direction component is exactly 0
-    float o[3], inv[3], tmin;
+    bool fused;                   // fast mode: planes as fused_slab
+    float o[3], inv[3], o_inv[3], tmin;
 #if BBH_AVX2
-    __m256 vo[3], vinv[3], vtmin;
+    __m256 vo[3], vinv[3], vo_inv[3], vtmin;
 #endif
 };
+
+// plane * inv - o_inv, rounded once: the fused slab distance on every target.
+BBH_HD float fused_slab(float plane, float inv, float o_inv) {
+#if defined(__CUDA_ARCH__)
+    return __fmaf_rn(plane, inv, -o_inv);
+#else
+    return __builtin_fmaf(plane, inv, -o_inv);
+#endif
+}
 
 BBH_HD Box8Ray make_box8_ray(const Ray& r) {
     Box8Ray b;
@@ -77,11 +95,17 @@ BBH_HD Box8Ray make_box8_ray(const Ray& r) {
         b.far_off[a] = a * kWide8Width + (neg ? 0 : 3 * kWide8Width);
         b.o[a] = r.o[a];
         b.inv[a] = r.inv[a];
+        b.o_inv[a] = r.o[a] * r.inv[a];
     }
+    b.fused = is_finite(b.o_inv[0]) && is_finite(b.o_inv[1]) && is_finite(b.o_inv[2]);
     b.zero_axes = uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2;
     b.tmin = r.tmin;
 #if BBH_AVX2
-    for (int a = 0; a < 3; ++a) { b.vo[a] = _mm256_set1_ps(b.o[a]); b.vinv[a] = _mm256_set1_ps(b.inv[a]); }
+    for (int a = 0; a < 3; ++a) {
+        b.vo[a] = _mm256_set1_ps(b.o[a]);
+        b.vinv[a] = _mm256_set1_ps(b.inv[a]);
+        b.vo_inv[a] = _mm256_set1_ps(b.o_inv[a]);
+    }
     b.vtmin = _mm256_set1_ps(r.tmin);
 #endif
     return b;
@@ -91,13 +115,20 @@ BBH_HD Box8Ray make_box8_ray(const Ray& r) {
 // Conservative (robust mode) is box.h's conservative test: zero direction components exact,
 // exit distance padded by kSlabPad.
 template <bool Conservative>
-BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float dist[kWide8Width]) {
+BBH_HD_INLINED uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float dist[kWide8Width]) {
     const float* base = &n.lo[0][0];
 #if BBH_AVX2
     __m256 t0[3], t1[3];
-    for (int a = 0; a < 3; ++a) {
-        t0[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.near_off[a]), r.vo[a]), r.vinv[a]);
-        t1[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.far_off[a]), r.vo[a]), r.vinv[a]);
+    if (!Conservative && r.fused) {
+        for (int a = 0; a < 3; ++a) {
+            t0[a] = _mm256_fmsub_ps(_mm256_load_ps(base + r.near_off[a]), r.vinv[a], r.vo_inv[a]);
+            t1[a] = _mm256_fmsub_ps(_mm256_load_ps(base + r.far_off[a]), r.vinv[a], r.vo_inv[a]);
+        }
+    } else {
+        for (int a = 0; a < 3; ++a) {
+            t0[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.near_off[a]), r.vo[a]), r.vinv[a]);
+            t1[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.far_off[a]), r.vo[a]), r.vinv[a]);
+        }
     }
     if constexpr (Conservative) {
         if (r.zero_axes) {
@@ -120,9 +151,11 @@ BBH_HD uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit, float 
     uint32_t mask = 0;
     for (int k = 0; k < kWide8Width; ++k) {
         float t0[3], t1[3];
+        const bool fused = !Conservative && r.fused;
         for (int a = 0; a < 3; ++a) {
-            t0[a] = (base[r.near_off[a] + k] - r.o[a]) * r.inv[a];
-            t1[a] = (base[r.far_off[a] + k] - r.o[a]) * r.inv[a];
+            const float near = base[r.near_off[a] + k], far = base[r.far_off[a] + k];
+            t0[a] = fused ? fused_slab(near, r.inv[a], r.o_inv[a]) : (near - r.o[a]) * r.inv[a];
+            t1[a] = fused ? fused_slab(far, r.inv[a], r.o_inv[a]) : (far - r.o[a]) * r.inv[a];
             if (Conservative && (r.zero_axes >> a & 1)) {
                 const bool inside = r.o[a] >= n.lo[a][k] && r.o[a] <= n.hi[a][k];
                 t0[a] = inside ? -kInf : kInf;

@@ -10,8 +10,11 @@
 // Hence the test below: a shared direction octant (camera rays, rays toward one light), or a
 // tree of a few nodes, which every ray of a packet visits anyway.
 #pragma once
+#include <type_traits>
+
 #include "ray_batch.h"
 #include "wide8_packet.h"
+#include "wide8_walks.h"
 
 #if BBH_AVX2
 namespace bbh {
@@ -32,6 +35,43 @@ inline __m256 valid_lanes(const __m256* o, const __m256* d, __m256 tmin, __m256 
     const __m256 nonzero = _mm256_or_ps(_mm256_or_ps(_mm256_cmp_ps(d[0], zero, _CMP_NEQ_OQ), _mm256_cmp_ps(d[1], zero, _CMP_NEQ_OQ)),
                                         _mm256_cmp_ps(d[2], zero, _CMP_NEQ_OQ));
     return _mm256_and_ps(_mm256_and_ps(ok, nonzero), _mm256_cmp_ps(tmin, tmax, _CMP_LT_OQ));
+}
+
+// Whether x, y, z are the columns of one (N, 3) float array (the Python API's rays).
+inline bool xyz_rows(const StridedFloat& x, const StridedFloat& y, const StridedFloat& z) {
+    return x.data && x.stride == 3 && y.stride == 3 && z.stride == 3 && y.data == x.data + 1 && z.data == x.data + 2;
+}
+
+// Eight rows x y z of an (N, 3) array from p as three columns: three pairs of 16-byte loads and
+// five shuffles (a gather per column cost three times as much). Per 128-bit lane (rows 0-3,
+// 4-7): a = x0 y0 z0 x1, b = y1 z1 x2 y2, c = z2 x3 y3 z3.
+inline void load_xyz_rows(const float* p, __m256 xyz[3]) {
+    auto halves = [](const float* lo, const float* hi) {
+        return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_loadu_ps(lo)), _mm_loadu_ps(hi), 1);
+    };
+    const __m256 a = halves(p, p + 12), b = halves(p + 4, p + 16), c = halves(p + 8, p + 20);
+    const __m256 x2y2x3y3 = _mm256_shuffle_ps(b, c, _MM_SHUFFLE(2, 1, 3, 2));
+    const __m256 y0z0y1z1 = _mm256_shuffle_ps(a, b, _MM_SHUFFLE(1, 0, 2, 1));
+    xyz[0] = _mm256_shuffle_ps(a, x2y2x3y3, _MM_SHUFFLE(2, 0, 3, 0));
+    xyz[1] = _mm256_shuffle_ps(y0z0y1z1, x2y2x3y3, _MM_SHUFFLE(3, 1, 2, 0));
+    xyz[2] = _mm256_shuffle_ps(y0z0y1z1, c, _MM_SHUFFLE(3, 0, 3, 1));
+}
+
+// The packet's watertight constants as each lane's WatertightRay: bitwise make_watertight_ray's.
+inline void watertight_rays(const WatertightPacket& wp, const Ray* r, WatertightRay<float>* out) {
+    // a permuted axis from its masks (is[0]: axis 0, is[1]: axis 1, neither: axis 2)
+    auto axis = [](const __m256 is[2]) {
+        const __m256i m0 = _mm256_castps_si256(is[0]), m1 = _mm256_castps_si256(is[1]);
+        return _mm256_add_epi32(_mm256_set1_epi32(2), _mm256_add_epi32(_mm256_add_epi32(m0, m0), m1));
+    };
+    alignas(32) int32_t kx[kPacketLanes], ky[kPacketLanes], kz[kPacketLanes];
+    alignas(32) float sx[kPacketLanes], sy[kPacketLanes], sz[kPacketLanes];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kx), axis(wp.kx_is));
+    _mm256_store_si256(reinterpret_cast<__m256i*>(ky), axis(wp.ky_is));
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kz), axis(wp.kz_is));
+    _mm256_store_ps(sx, wp.sx); _mm256_store_ps(sy, wp.sy); _mm256_store_ps(sz, wp.sz);
+    for (int k = 0; k < kPacketLanes; ++k)
+        out[k] = WatertightRay<float>{kx[k], ky[k], kz[k], sx[k], sy[k], sz[k], r[k].o, r[k].d, r[k].tmin};
 }
 
 // Rays [first, first + count) of the batch into the tree's frame as one packet: the operations
@@ -56,8 +96,16 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
                                                    _mm256_set1_epi32(int32_t(c.stride)));
             return _mm256_i32gather_ps(base, idx, 4);
         };
-        o[0] = column(rays.ox, 0.0f); o[1] = column(rays.oy, 0.0f); o[2] = column(rays.oz, 0.0f);
-        d[0] = column(rays.dx, 1.0f); d[1] = column(rays.dy, 0.0f); d[2] = column(rays.dz, 0.0f);
+        if (xyz_rows(rays.ox, rays.oy, rays.oz)) {
+            load_xyz_rows(rays.ox.data + first * 3, o);
+        } else {
+            o[0] = column(rays.ox, 0.0f); o[1] = column(rays.oy, 0.0f); o[2] = column(rays.oz, 0.0f);
+        }
+        if (xyz_rows(rays.dx, rays.dy, rays.dz)) {
+            load_xyz_rows(rays.dx.data + first * 3, d);
+        } else {
+            d[0] = column(rays.dx, 1.0f); d[1] = column(rays.dy, 0.0f); d[2] = column(rays.dz, 0.0f);
+        }
         tmin = column(rays.tmin, rays.tmin_default);
         tmax = column(rays.tmax, rays.tmax_default);
         active = 0xFFu;
@@ -128,6 +176,14 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
     w.shared = bvh.wide8_shared;
     const bool small_tree = w.node_count <= kPacketTreeNodes;
+    // Incoherent groups: their fast rays on trees that outgrow the caches go through two
+    // interleaved walks (wide8_walks.h), the others one by one.
+    const bool interleave = !Isect::conservative_boxes && w.prefetch;
+    struct NoWalks {  // robust mode's: two walks of its rays spill registers (measured slower)
+        void add(const QueuedRay&) {}
+        void run(const Wide8View&, const HitBatch&, CounterTotals&, bool) {}
+    };
+    std::conditional_t<Isect::conservative_boxes, NoWalks, InterleavedWalks<AnyHit, Isect>> walks;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
         if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
@@ -168,19 +224,40 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             const uint32_t neg = uint32_t(_mm256_movemask_ps(p.d[a])) & lanes;
             same_octant = same_octant && (neg == 0 || neg == lanes);
         }
+        const bool packet = __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree);
+        if (!packet && interleave) {
+            for (int k = 0; k < count; ++k) {
+                if (lanes >> k & 1) {
+                    walks.add(QueuedRay{r[k], first + k, t_back[k]});
+                } else {
+                    out.write_miss(first + k);
+                    ++totals.rays;
+                }
+            }
+            walks.run(w, out, totals, false);
+            continue;
+        }
         alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
         alignas(32) int32_t prim[kPacketLanes];
-        if (__builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree)) {
+        if (packet) {
             traverse_wide8_packet<AnyHit, Isect>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
-        } else {
+        } else {  // one ray at a time
+            typename Isect::RayData rd[kPacketLanes];
+            if constexpr (Isect::conservative_boxes) {
+                watertight_rays(make_watertight_packet(p), r, rd);  // three divisions per ray, as a packet
+            } else {
+                for (int k = 0; k < kPacketLanes; ++k) rd[k] = Isect::prepare(r[k]);
+            }
             for (int k = 0; k < kPacketLanes; ++k) {
                 Hit h;
+                h.t = r[k].tmax;
                 if (lanes >> k & 1) {
                     ProductionMode c;
-                    h = trace_ray<Traversal::Wide8, AnyHit, Isect>(bvh, r[k], c);
+                    traverse_wide8<AnyHit, Isect>(w, r[k], rd[k], h, c);
                 }
+                if (!h.found()) h = Hit{};
                 t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
             }
         }
@@ -195,6 +272,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             totals.hits += hit;
         }
     }
+    walks.run(w, out, totals, true);
 }
 
 }  // namespace bbh

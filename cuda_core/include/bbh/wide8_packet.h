@@ -303,6 +303,12 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     for (int a = 0; a < 3; ++a) zero_axis[a] = _mm256_cmp_ps(p.d[a], _mm256_setzero_ps(), _CMP_EQ_OQ);
     const __m256 any_zero = _mm256_or_ps(_mm256_or_ps(zero_axis[0], zero_axis[1]), zero_axis[2]);
     const bool axis_parallel = kRobust && !_mm256_testz_ps(any_zero, any_zero);
+    __m256 o_inv[3], fused = _mm256_castsi256_ps(_mm256_set1_epi32(-1));  // lanes as Box8Ray::fused
+    for (int a = 0; a < 3; ++a) {
+        o_inv[a] = _mm256_mul_ps(p.o[a], p.inv[a]);
+        fused = _mm256_and_ps(fused, finite_lanes(o_inv[a]));
+    }
+    const bool all_fused = !kRobust && _mm256_movemask_ps(fused) == 0xFF;
     uint32_t done = 0;  // any-hit: rays that have their hit
     PacketEntry stack[kWide8Stack];
     int sp = 0;
@@ -324,8 +330,20 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
             for (int k = 0; k < kWide8Width && n.child[k] >= 0; ++k) {
                 __m256 lo_t[3], hi_t[3];
                 for (int a = 0; a < 3; ++a) {
-                    const __m256 t0 = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.lo[a][k]), p.o[a]), p.inv[a]);
-                    const __m256 t1 = _mm256_mul_ps(_mm256_sub_ps(_mm256_set1_ps(n.hi[a][k]), p.o[a]), p.inv[a]);
+                    const __m256 lo = _mm256_set1_ps(n.lo[a][k]), hi = _mm256_set1_ps(n.hi[a][k]);
+                    // fast mode: the one-ray walk's fused planes (Box8Ray) in the lanes that take them
+                    __m256 t0, t1;
+                    if (all_fused) {
+                        t0 = _mm256_fmsub_ps(lo, p.inv[a], o_inv[a]);
+                        t1 = _mm256_fmsub_ps(hi, p.inv[a], o_inv[a]);
+                    } else {
+                        t0 = _mm256_mul_ps(_mm256_sub_ps(lo, p.o[a]), p.inv[a]);
+                        t1 = _mm256_mul_ps(_mm256_sub_ps(hi, p.o[a]), p.inv[a]);
+                        if constexpr (!kRobust) {
+                            t0 = _mm256_blendv_ps(t0, _mm256_fmsub_ps(lo, p.inv[a], o_inv[a]), fused);
+                            t1 = _mm256_blendv_ps(t1, _mm256_fmsub_ps(hi, p.inv[a], o_inv[a]), fused);
+                        }
+                    }
                     lo_t[a] = _mm256_min_ps(t0, t1);
                     hi_t[a] = _mm256_max_ps(t0, t1);
                     if (axis_parallel) {  // box.h's conservative test: a zero component exactly
