@@ -58,14 +58,35 @@ def peers_available(include_warp: bool = False) -> dict:
     return peers
 
 
+def drjit_rays(origins: np.ndarray, directions: np.ndarray):
+    """The rays as Dr.Jit LLVM arrays (Point3f, Vector3f), evaluated, for the BBH's timed traces.
+
+    The BBH rows trace the same arrays that Mitsuba's row traces, into Dr.Jit arrays
+    (output='drjit', as the bbh_* integrators and the shape plugin do): both sides then get
+    their rays ready-made and their outputs from Dr.Jit's caching allocator. With NumPy hits a
+    call also pays for fresh output pages (about 7 % of a bunny trace on a 2-core VM)."""
+    import drjit as dr
+
+    from bbh.mitsuba.variants import use_variant
+
+    mi = use_variant("llvm_ad_rgb")
+    o = mi.Point3f(np.ascontiguousarray(np.asarray(origins, np.float32).T))
+    d = mi.Vector3f(np.ascontiguousarray(np.asarray(directions, np.float32).T))
+    dr.eval(o, d)
+    dr.sync_thread()
+    return o, d
+
+
 def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | None = None,
                seed: int = DEFAULT_SEED, peers=("mitsuba-llvm", "embreex"), progress=None,
                sah_traversal_cost: float | None = None, mesh_arrays=None) -> list[ThroughputRow]:
     """configs: iterable of (builder, leaf_size or None, traversal[, robust]).
     mesh_arrays: (vertices, faces) to trace instead of the named mesh (mesh is then a label).
 
-    The repeats are interleaved (every tracer once per round) so that load from other
-    processes on a shared machine falls on all tracers alike; each row quotes its median."""
+    Ours are timed on drjit_rays(o, d) with output='drjit', Mitsuba on a Ray3f of the same
+    rays; the hits compared are NumPy hits of the same rays. The repeats are interleaved (every
+    tracer once per round) so that load from other processes on a shared machine falls on all
+    tracers alike; each row quotes its median."""
     v, f = mesh_arrays if mesh_arrays is not None else bbh.named_mesh(mesh)
     o, d = bbh.article_rays(v, rays, seed)
     available = peers_available(include_warp="warp-cpu" in peers)
@@ -87,6 +108,7 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
             progress.update(1)
     trees = {}
     layout_seconds = {}
+    timed_rays = None  # drjit_rays(o, d), made once for every BBH row
     for builder, leaf_size, traversal, *rest in configs:
         robust = bool(rest and rest[0])
         if (builder, leaf_size) not in trees:
@@ -98,7 +120,10 @@ def throughput(mesh: str, configs, rays: int, repeats: int = 3, threads: int | N
             bvh._tree.prepare(bbh.core.traversal_id(traversal))
             layout_seconds[builder, leaf_size, traversal] = time.perf_counter() - start
         hits = bvh.trace(o, d, traversal=traversal, robust=robust, threads=threads)
-        run = (lambda b, t, r: lambda: b.trace(o, d, traversal=t, robust=r, threads=threads))(bvh, traversal, robust)
+        if timed_rays is None:
+            timed_rays = drjit_rays(o, d)
+        run = (lambda b, t, r: lambda: b.trace(*timed_rays, traversal=t, robust=r, threads=threads, output="drjit"))(
+            bvh, traversal, robust)
         runners.append(("bbh", f"{builder}/{traversal}" + ("/robust" if robust else ""),
                         bvh.build_seconds + layout_seconds[builder, leaf_size, traversal],
                         bvh.memory_bytes, run, hits, bvh.layout_bytes(traversal)))

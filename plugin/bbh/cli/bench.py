@@ -188,7 +188,8 @@ def run_throughput(args) -> int:
     print(format_table(["mesh", "tracer", "config", "Mrays/s", "x Mitsuba", "build ms", "bytes/tri",
                         "layout B/tri", "hit %", "same prim %"], table,
                        f"{args.rays:,} article rays, median of {args.repeats}, threads: "
-                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex); bytes/tri: "
+                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex); ours trace "
+                       f"Mitsuba's Dr.Jit rays into Dr.Jit arrays (output='drjit'); bytes/tri: "
                        f"every layout the tree holds at that row, layout B/tri: what its traversal reads"))
     return 0
 
