@@ -41,7 +41,9 @@ def run(ctx) -> dict:
     ratios = ratio_to(rows)
     blocks = [m.text(f"{rays:,} article rays per mesh, traced by every tracer in this run; time = median of "
                      f"{repeats} repeat(s) after a warm-up. Ours: production mode (counters compiled out), all "
-                     "CPU threads; Mitsuba: Dr.Jit's thread pool; embreex: one thread. 'x Mitsuba' = our "
+                     "CPU threads, tracing the rays' Dr.Jit arrays into Dr.Jit arrays (output='drjit'), as "
+                     "Mitsuba traces its Ray3f; Mitsuba: Dr.Jit's thread pool; embreex: one thread, NumPy "
+                     "arrays. 'x Mitsuba' = our "
                      "Mrays/s over Mitsuba's on the same mesh; 'same prim %' = rays whose primitive (or miss) "
                      "equals Mitsuba's."),
               m.command(f"bbh bench --throughput --rays {rays} --repeats {repeats} --seed {ctx.ray_seed} "
