@@ -1,7 +1,7 @@
 // The CPU batch loop of the 8-wide traversal in production mode (fast or robust tests, no
 // counters; closest or any hit): groups of eight rays that head the same way go through the
-// packet traversal (wide8_packet.h), other rays one by one. Host code for the AVX2 and AVX-512
-// builds.
+// packet traversal (wide8_packet.h), other rays one by one, or in fast mode on trees that
+// outgrow the caches two at a time (wide8_walks.h). Host code for the AVX2 and AVX-512 builds.
 //
 // Packets pay where a group's rays visit the same nodes: coherent camera rays trace about twice
 // as fast, and the icosahedron's one-node tree 1.6x for any rays, while for the article's
