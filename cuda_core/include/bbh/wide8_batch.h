@@ -57,23 +57,6 @@ inline void load_xyz_rows(const float* p, __m256 xyz[3]) {
     xyz[2] = _mm256_shuffle_ps(y0z0y1z1, c, _MM_SHUFFLE(3, 0, 3, 1));
 }
 
-// The packet's watertight constants as each lane's WatertightRay: bitwise make_watertight_ray's.
-inline void watertight_rays(const WatertightPacket& wp, const Ray* r, WatertightRay<float>* out) {
-    // a permuted axis from its masks (is[0]: axis 0, is[1]: axis 1, neither: axis 2)
-    auto axis = [](const __m256 is[2]) {
-        const __m256i m0 = _mm256_castps_si256(is[0]), m1 = _mm256_castps_si256(is[1]);
-        return _mm256_add_epi32(_mm256_set1_epi32(2), _mm256_add_epi32(_mm256_add_epi32(m0, m0), m1));
-    };
-    alignas(32) int32_t kx[kPacketLanes], ky[kPacketLanes], kz[kPacketLanes];
-    alignas(32) float sx[kPacketLanes], sy[kPacketLanes], sz[kPacketLanes];
-    _mm256_store_si256(reinterpret_cast<__m256i*>(kx), axis(wp.kx_is));
-    _mm256_store_si256(reinterpret_cast<__m256i*>(ky), axis(wp.ky_is));
-    _mm256_store_si256(reinterpret_cast<__m256i*>(kz), axis(wp.kz_is));
-    _mm256_store_ps(sx, wp.sx); _mm256_store_ps(sy, wp.sy); _mm256_store_ps(sz, wp.sz);
-    for (int k = 0; k < kPacketLanes; ++k)
-        out[k] = WatertightRay<float>{kx[k], ky[k], kz[k], sx[k], sy[k], sz[k], r[k].o, r[k].d, r[k].tmin};
-}
-
 // Rays [first, first + count) of the batch into the tree's frame as one packet: the operations
 // of ray_to_frame and make_ray lane by lane (so each lane holds bitwise the Ray that the one-ray
 // path builds), three divisions per packet instead of three per ray. Returns the lanes to trace
@@ -257,7 +240,6 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                     ProductionMode c;
                     traverse_wide8<AnyHit, Isect>(w, r[k], rd[k], h, c);
                 }
-                if (!h.found()) h = Hit{};
                 t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
             }
         }

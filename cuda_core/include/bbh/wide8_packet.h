@@ -117,6 +117,23 @@ inline WatertightPacket make_watertight_packet(const Packet8& p) {
     return wp;
 }
 
+// The packet's watertight constants as each lane's WatertightRay: bitwise make_watertight_ray's.
+inline void watertight_rays(const WatertightPacket& wp, const Ray* r, WatertightRay<float>* out) {
+    // a permuted axis from its masks (is[0]: axis 0, is[1]: axis 1, neither: axis 2)
+    auto axis = [](const __m256 is[2]) {
+        const __m256i m0 = _mm256_castps_si256(is[0]), m1 = _mm256_castps_si256(is[1]);
+        return _mm256_add_epi32(_mm256_set1_epi32(2), _mm256_add_epi32(_mm256_add_epi32(m0, m0), m1));
+    };
+    alignas(32) int32_t kx[kPacketLanes], ky[kPacketLanes], kz[kPacketLanes];
+    alignas(32) float sx[kPacketLanes], sy[kPacketLanes], sz[kPacketLanes];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kx), axis(wp.kx_is));
+    _mm256_store_si256(reinterpret_cast<__m256i*>(ky), axis(wp.ky_is));
+    _mm256_store_si256(reinterpret_cast<__m256i*>(kz), axis(wp.kz_is));
+    _mm256_store_ps(sx, wp.sx); _mm256_store_ps(sy, wp.sy); _mm256_store_ps(sz, wp.sz);
+    for (int k = 0; k < kPacketLanes; ++k)
+        out[k] = WatertightRay<float>{kx[k], ky[k], kz[k], sx[k], sy[k], sz[k], r[k].o, r[k].d, r[k].tmin};
+}
+
 __attribute__((always_inline)) inline void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
                                                                  Packet8& p, __m256 lanes, __m256 limit,
                                                                  const Ray* rays);

@@ -5,8 +5,9 @@
 // slab tests, the next index. On trees that outgrow the L2 cache (the bunny's; the batch loop
 // takes this path above kWide8PrefetchNodes nodes) each load waits for L3 and one ray leaves the
 // core idle meanwhile; a second, independent walk fills that wait with its own work. On trees
-// that stay cached (Suzanne's) it did not pay. Walks outlive the caller's groups of eight: a group's rays are queued and a
-// finished walk takes the next one at once, so that no ray waits for the slowest of its group.
+// that stay cached (Suzanne's) it did not pay. Walks outlive the caller's groups of eight: a
+// group's rays are queued and a finished walk takes the next one at once, so that no ray waits
+// for the slowest of its group.
 // Robust walks carry the watertight ray's constants as well; two of them were slower than one
 // (the batch loop runs those one at a time).
 #pragma once
