@@ -173,6 +173,14 @@ NB_MODULE(_core, m) {
         .def_prop_ro("builder", [](const Tree& t) { return t.builder; })
         .def_prop_ro("frame_exp", [](const Tree& t) { return t.tree.frame_exp; },
                      "k: stored boxes and vertices are the mesh's times 2^k (rays are mapped likewise).")
+        .def_prop_ro("fast_origins",
+                     [](const Tree& t) {
+                         const bbh::Box& b = t.tree.fast_limits.fast_origins;
+                         const float inv = float(std::ldexp(1.0, -t.tree.frame_exp));
+                         return nb::make_tuple(nb::make_tuple(b.lo.x * inv, b.lo.y * inv, b.lo.z * inv),
+                                               nb::make_tuple(b.hi.x * inv, b.hi.y * inv, b.hi.z * inv));
+                     },
+                     "(lo, hi) in world units: fast mode traces rays from origins outside this box robustly.")
         .def("node_table",
              [](const Tree& t) {
                  // A copy of the node array as a dict of NumPy-ready lists, for tests and tools.
@@ -259,23 +267,29 @@ NB_MODULE(_core, m) {
     m.def("brute_force",
           [](Mat3f vertices, Mat3i faces, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
              std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
-             Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, bool robust, bool any_hit, int threads) {
+             Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, bool robust, bool any_hit, int threads,
+             bool frame) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
               const bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
               auto soup = triangle_soup(vertices, faces);
               nb::gil_scoped_release release;
-              // The traversals' frame (the same exponent build_tree picks for these triangles).
-              const int32_t k = bbh::frame_exponent(soup.size() / 3, [&](size_t f) {
+              if (!frame) {
+                  bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), nullptr, rays, out, robust, any_hit, threads);
+                  return;
+              }
+              // The traversals' frame (the one build_tree picks for these triangles).
+              const bbh::TreeFrame tf = bbh::tree_frame(soup.size() / 3, [&](size_t f) {
                   bbh::Box b;
                   for (int c = 0; c < 3; ++c) b.grow(soup[3 * f + c]);
                   return b;
               });
-              const float s = float(std::ldexp(1.0, k));
+              const float s = float(std::ldexp(1.0, tf.exp));
               for (auto& p : soup) p = p * s;
-              bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), k, rays, out, robust, any_hit, threads);
+              bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), &tf, rays, out, robust, any_hit, threads);
           },
           "vertices"_a, "faces"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
-          "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "robust"_a, "any_hit"_a, "threads"_a);
+          "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "robust"_a, "any_hit"_a, "threads"_a,
+          "frame"_a = true);
 
     m.def("brute_force_f64",
           [](Mat3f vertices, Mat3i faces, FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,

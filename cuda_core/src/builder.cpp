@@ -193,15 +193,16 @@ private:
     int tasks_;
 };
 
-void scale_tree(BuiltTree& t, int32_t k) {
-    const float s = float(std::ldexp(1.0, k));
+void scale_tree(BuiltTree& t, const TreeFrame& frame) {
+    const float s = float(std::ldexp(1.0, frame.exp));
     auto scale = [s](Vec3& p) { p = p * s; };
     for (Node& n : t.nodes) {
         scale(n.box.lo);
         scale(n.box.hi);
     }
     for (Vec3& p : t.verts) scale(p);
-    t.frame_exp = k;
+    t.frame_exp = frame.exp;
+    t.fast_limits = frame.limits;
 }
 
 // Threads for one build: BuildParams::threads, else BBH_BUILD_THREADS, else every hardware thread.
@@ -235,7 +236,7 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
     BuiltTree out;
     if (face_count == 0) return out;  // no nodes: every ray misses
     // From the boxes in input order, as brute_force does for the same triangles.
-    const int32_t frame_exp = frame_exponent(face_count, [&](size_t f) { return refs[f].box; });
+    const TreeFrame frame = tree_frame(face_count, [&](size_t f) { return refs[f].box; });
     out.nodes.reserve(2 * face_count);
     out.prim_ids.reserve(face_count);
     Builder(refs, params, out, build_threads(params)).build(0, face_count, 0, -1);
@@ -248,7 +249,7 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
         }
     }
     // Built in world space (the structure does not depend on the scale), then stored scaled.
-    scale_tree(out, frame_exp);
+    scale_tree(out, frame);
     return out;
 }
 

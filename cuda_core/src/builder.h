@@ -4,6 +4,7 @@
 #include <cmath>
 #include <string>
 #include <vector>
+#include "bbh/frame.h"
 #include "bbh/node.h"
 
 namespace bbh {
@@ -32,49 +33,79 @@ struct BuiltTree {
     std::vector<int32_t> prim_ids; // leaf order -> input triangle index
     uint32_t depth = 0;            // levels (a lone leaf: 1)
     uint32_t leaf_count = 0;
-    // Boxes and verts are stored times 2^frame_exp, chosen so that a typical triangle is of
-    // size ~1: Moller-Trumbore's products of two and three coordinates then neither overflow
-    // for huge meshes nor underflow for tiny ones. Rays are mapped the same way when loaded.
+    // Boxes and verts are stored times 2^frame_exp (tree_frame below: chosen from the mesh's
+    // extents so that Moller-Trumbore's products of two and three coordinates cannot overflow
+    // for any ray fast mode serves); rays are mapped the same way when loaded. fast_limits: fast mode's
+    // per-ray limits (bbh/frame.h), in the frame's units.
     int32_t frame_exp = 0;
+    FastModeLimits fast_limits;
     BBHView view() const {
         BBHView v{nodes.data(), uint32_t(nodes.size()), verts.data(), prim_ids.data(), uint32_t(prim_ids.size())};
         v.frame_exp = frame_exp;
+        v.fast_limits = fast_limits;
         return v;
     }
 };
 
-// The exponent k of the frame 2^k a tree is stored in: minus the base-2 logarithm of the
-// geometric mean of the triangles' sizes (largest side of each triangle's box, box_of(i) for
-// i < n; zero-size and non-finite ones left out), so that a typical triangle is of size ~1
-// while meshes with sizes over many decades keep both ends in range. Clamped so that every
-// stored coordinate stays below 2^125 and 2^k, 2^-k are normal floats. Only a scale, no
-// translation: multiplying by a power of two is exact (barring subnormals), so every float
-// decision of the traversal and both triangle tests is the one the unscaled arithmetic makes
-// wherever that does not overflow or underflow, and robust mode stays exactly the float64
-// reference's classification (a translation would round the ray origins). The float32
-// brute-force reference maps its triangles and rays into the same frame.
+// The frame of a tree over the triangles whose boxes are box_of(i), i < n (non-finite
+// coordinates left out), and its fast-mode limits (bbh/frame.h, where the constants are derived).
+// In world units, with e(x) the exponent for which 2^(e-1) <= x < 2^e (frexp):
+//   M    the largest |coordinate| of any box
+//   E    the largest side of the boxes' union; S the largest side of any one box (triangle)
+//   exp  min(floor((kProductBits - e(E) - 2 e(S)) / 3), kCoordBits - e(M)), clamped to
+//        [-125, 125] (2^exp and 2^-exp normal floats); 0 when M is 0 or nothing is finite;
+//        S = 0 (only zero-size triangles) counts as S = E, E = 0 as leaving only the M bound.
+//        So E S^2 < 2^kProductBits and M < 2^kCoordBits in the frame.
+//   fast_origins        the union, times 2^exp, grown by 2^kFarOriginBits (E 2^exp) on every
+//                       side (computed in double, rounded outwards to float)
+//   fused_origin_limit  kFusedOriginExtents (E 2^exp), rounded to float
+// Only a scale, no translation: multiplying by a power of two is exact (barring subnormals),
+// so every float decision of the traversal and both triangle tests is the one the unscaled
+// arithmetic makes wherever that does not overflow or underflow, and robust mode stays
+// exactly the float64 reference's classification (a translation would round the ray
+// origins). The float32 brute-force reference uses the same frame (bindings.cpp); a refit
+// that moves vertices must recompute the frame with this function and rescale.
 template <class BoxOf>
-int32_t frame_exponent(size_t n, BoxOf box_of) {
-    double log_sum = 0.0, big = 0.0;
-    size_t used = 0;
+TreeFrame tree_frame(size_t n, BoxOf box_of) {
+    double big = 0.0, side = 0.0;
+    double lo[3] = {kInf, kInf, kInf}, hi[3] = {-kInf, -kInf, -kInf};
     for (size_t i = 0; i < n; ++i) {
         const Box b = box_of(i);
-        const double e = std::max({double(b.hi.x) - b.lo.x, double(b.hi.y) - b.lo.y, double(b.hi.z) - b.lo.z});
-        if (e > 0.0 && std::isfinite(e)) {
-            log_sum += std::log2(e);
-            ++used;
+        const double l[3] = {b.lo.x, b.lo.y, b.lo.z}, h[3] = {b.hi.x, b.hi.y, b.hi.z};
+        for (int a = 0; a < 3; ++a) {
+            if (std::isfinite(l[a])) { big = std::max(big, std::fabs(l[a])); lo[a] = std::min(lo[a], l[a]); hi[a] = std::max(hi[a], l[a]); }
+            if (std::isfinite(h[a])) { big = std::max(big, std::fabs(h[a])); lo[a] = std::min(lo[a], h[a]); hi[a] = std::max(hi[a], h[a]); }
+            if (std::isfinite(h[a] - l[a])) side = std::max(side, h[a] - l[a]);
         }
-        for (double c : {double(b.lo.x), double(b.lo.y), double(b.lo.z), double(b.hi.x), double(b.hi.y), double(b.hi.z)})
-            if (std::isfinite(c)) big = std::max(big, std::fabs(c));
     }
-    if (used == 0) return 0;
-    int k = -int(std::lround(log_sum / double(used)));
-    if (big > 0.0) {
-        int e = 0;
-        std::frexp(big, &e);  // big < 2^e
-        k = std::min(k, 125 - e);
+    TreeFrame f;  // exp 0, no limits
+    if (!(big > 0.0)) return f;  // no finite coordinate, or all zero: scale 1, no limits
+    double extent = 0.0;
+    for (int a = 0; a < 3; ++a)
+        if (hi[a] >= lo[a]) extent = std::max(extent, hi[a] - lo[a]);
+    auto exponent = [](double x) { int e = 0; std::frexp(x, &e); return e; };  // 2^(e-1) <= x < 2^e
+    int k = kCoordBits - exponent(big);
+    if (extent > 0.0) {
+        const int bits = kProductBits - exponent(extent) - 2 * exponent(side > 0.0 ? side : extent);
+        k = std::min(k, bits >= 0 ? bits / 3 : -((2 - bits) / 3));  // floor(bits / 3)
     }
-    return std::min(std::max(k, -125), 125);
+    f.exp = std::min(std::max(k, -125), 125);
+    const double s = std::ldexp(1.0, f.exp);
+    extent *= s;
+    const double grow = std::ldexp(extent, kFarOriginBits);
+    // Rounded outwards: the region holds at least every origin within the stated distance.
+    auto down = [](double x) { const float y = float(x); return double(y) > x ? std::nextafter(y, -kInf) : y; };
+    auto up = [](double x) { const float y = float(x); return double(y) < x ? std::nextafter(y, kInf) : y; };
+    f.limits.fast_origins = Box{{down(lo[0] * s - grow), down(lo[1] * s - grow), down(lo[2] * s - grow)},
+                                {up(hi[0] * s + grow), up(hi[1] * s + grow), up(hi[2] * s + grow)}};
+    f.limits.fused_origin_limit = float(double(kFusedOriginExtents) * extent);
+    return f;
+}
+
+// The exponent alone (the float32 brute force's frame).
+template <class BoxOf>
+int32_t frame_exponent(size_t n, BoxOf box_of) {
+    return tree_frame(n, box_of).exp;
 }
 
 // vertices: n x 3 floats; faces: m x 3 indices, already validated by the caller.

@@ -256,7 +256,7 @@ void article_rays_cpu(int64_t n, uint64_t seed, Vec3 center, float radius, float
     });
 }
 
-void brute_force_cpu(const Vec3* verts, uint32_t tri_count, int32_t frame_exp, const RayBatch& rays,
+void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const TreeFrame* frame, const RayBatch& rays,
                      const HitBatch& out, bool robust, bool any_hit, int threads) {
     TraceOptions opt;
     opt.robust = robust;
@@ -267,11 +267,15 @@ void brute_force_cpu(const Vec3* verts, uint32_t tri_count, int32_t frame_exp, c
             parallel_blocks(rays.count, resolve_threads(threads), [&](int64_t begin, int64_t end, int) {
                 for (int64_t i = begin; i < end; ++i) {
                     Hit h;
+                    const Vec3 o = rays.origin(i), d = rays.direction(i);
+                    const float tmin = rays.t_min(i), tmax = rays.t_max(i);
                     Ray ray;
                     float t_back;
-                    if (ray_to_frame(frame_exp, rays.origin(i), rays.direction(i), rays.t_min(i), rays.t_max(i), ray,
-                                     t_back)) {
-                        h = brute_force_ray<decltype(A)::value, Isect>(verts, tri_count, ray);
+                    if (!frame) {  // the caller's coordinates, the plain tests
+                        if (ray_is_valid(o, d, tmin, tmax))
+                            h = brute_force_ray<decltype(A)::value, Isect>(verts, tri_count, make_ray(o, d, tmin, tmax));
+                    } else if (ray_to_frame(frame->exp, o, d, tmin, tmax, ray, t_back)) {
+                        h = brute_force_in_frame<decltype(A)::value, Isect>(verts, tri_count, frame->limits, ray);
                         h.t *= t_back;
                     }
                     out.t[i] = h.found() ? h.t : kInf;

@@ -32,9 +32,11 @@ void article_rays_cpu(int64_t n, uint64_t seed, Vec3 center, float radius, float
                       int threads);
 
 // Brute-force references over a triangle soup (3 vertices per triangle, input order). The
-// float32 one takes the soup already scaled by 2^frame_exp (see frame_exponent in builder.h)
-// and maps every ray into that frame as the traversals do, so that both make the same decisions.
-void brute_force_cpu(const Vec3* verts, uint32_t tri_count, int32_t frame_exp, const RayBatch& rays,
+// float32 one, given the tree's frame (builder.h: tree_frame), takes the soup already scaled by
+// 2^frame->exp and traces every ray as the traversals do (brute_force.h: brute_force_in_frame),
+// so that both make the same decisions; with frame null it intersects the soup and the rays as
+// given with the plain tests, a reference that shares none of that machinery.
+void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const TreeFrame* frame, const RayBatch& rays,
                      const HitBatch& out, bool robust, bool any_hit, int threads);
 void brute_force_f64_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& rays, double* t, double* u,
                          double* v, int32_t* prim, int threads);

@@ -149,9 +149,13 @@ def _threads(threads) -> int:
 
 
 def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robust: bool = False,
-                any_hit: bool = False, precision: str = "float32", threads: int | None = None) -> Hits:
+                any_hit: bool = False, precision: str = "float32", threads: int | None = None,
+                frame: bool = True) -> Hits:
     """Reference: every ray against every triangle. precision='float64' intersects the
-    float32 inputs in double precision (watertight), the yardstick for error measurement."""
+    float32 inputs in double precision (watertight), the yardstick for error measurement.
+    float32 is the traversals' own arithmetic (their frame, fast mode's far-origin and t
+    refinements), with which they agree exactly; frame=False instead runs the plain float32
+    tests on the inputs as given, a reference that shares none of that machinery."""
     vs, fs = as_mesh_arrays(vertices, faces)
     o, d, n = ray_components(origins, directions)
     args = range_args(tmin, tmax, n)
@@ -163,7 +167,8 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     if dtype is np.float64:
         _core.brute_force_f64(vs, fs, *o, *d, *args, t, u, v, prim, _threads(threads))
     else:
-        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads))
+        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads),
+                          frame=bool(frame))
     return Hits(t, prim, u, v)
 
 

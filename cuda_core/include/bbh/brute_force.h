@@ -1,10 +1,13 @@
 // References for tests and error measurement: every ray against every triangle.
 #pragma once
+#include "frame.h"
 #include "intersectors.h"
 
 namespace bbh {
 
-// float32, with the same intersector as the traversal (so results must agree exactly).
+// float32, with the same intersector as the traversal. In the caller's coordinates this is
+// the plain float32 answer (bbh.brute_force(frame=False)); brute_force_in_frame below is
+// the traversals' own arithmetic, with which their results must agree exactly.
 template <bool AnyHit, class Isect>
 BBH_HD Hit brute_force_ray(const Vec3* verts, uint32_t tri_count, const Ray& ray) {
     Hit best;
@@ -13,12 +16,27 @@ BBH_HD Hit brute_force_ray(const Vec3* verts, uint32_t tri_count, const Ray& ray
     for (uint32_t k = 0; k < tri_count; ++k) {
         Hit h;
         if (Isect::intersect(rd, ray, verts + 3 * k, best.t, h)) {
-            h.prim = int32_t(k);
+            h.prim = h.slot = int32_t(k);
             best = h;
             if (AnyHit) break;
         }
     }
     return best.found() ? best : Hit{};
+}
+
+// The traversals' float32 arithmetic (ray_batch.h: trace_in_frame) on every triangle: the
+// triangles and the ray in the tree's frame; in fast mode an origin outside the region it
+// serves takes the robust test, and a hit's t is refined.
+template <bool AnyHit, class Isect>
+BBH_HD Hit brute_force_in_frame(const Vec3* verts, uint32_t tri_count, const FastModeLimits& limits, const Ray& ray) {
+    if constexpr (!Isect::conservative_boxes) {
+        if (!limits.fast_origin(ray.o)) return brute_force_ray<AnyHit, RobustIntersector>(verts, tri_count, ray);
+        Hit h = brute_force_ray<AnyHit, Isect>(verts, tri_count, ray);
+        if (h.found()) h.t = refined_t(ray, verts[3 * h.slot], verts[3 * h.slot + 1], verts[3 * h.slot + 2], h.t);
+        return h;
+    } else {
+        return brute_force_ray<AnyHit, Isect>(verts, tri_count, ray);
+    }
 }
 
 struct HitD {

@@ -2,6 +2,7 @@
 // reordered so that every leaf owns a contiguous range.
 #pragma once
 #include "box.h"
+#include "frame.h"
 #include "shared_leaf.h"
 
 namespace bbh {
@@ -33,9 +34,13 @@ struct BBHView {
     uint32_t wide_node_count = 0;
     const TriBlock* wide_blocks = nullptr;
     uint32_t wide_block_count = 0;
-    // The frame the tree is stored in: world point p is stored as p * 2^frame_exp (exact), so
-    // that its triangles are of size ~1; trace_one in ray_batch.h maps each ray the same way.
+    // The frame the tree is stored in: world point p is stored as p * 2^frame_exp (exact, the
+    // exponent chosen from the mesh's extents: builder.h, tree_frame); ray_to_frame maps each
+    // ray the same way.
     int32_t frame_exp = 0;
+    // Fast mode's per-ray limits in that frame (bbh/frame.h): which origins take the robust
+    // tests, which ones the fused 8-wide slab planes.
+    FastModeLimits fast_limits{};
     // The 8-wide layout (its own triangle blocks), built on demand for the wide8 traversal.
     const Node8* wide8_nodes = nullptr;
     uint32_t wide8_node_count = 0;

@@ -16,6 +16,10 @@ struct Hit {
     float u = 0.0f;   // barycentrics as Embree and Mitsuba use them: p = (1-u-v) p0 + u p1 + v p2
     float v = 0.0f;
     int32_t prim = -1;
+    // Where the hit triangle's vertices are stored (fast mode refines t from them once the
+    // closest hit is known): its leaf-order index in a binary layout, 4 x block + lane in the
+    // wide layouts' triangle blocks; -1 while there is no hit.
+    int32_t slot = -1;
     BBH_HD bool found() const { return prim >= 0; }
 };
 

@@ -93,12 +93,40 @@ BBH_HD bool ray_to_frame(int32_t frame_exp, Vec3 o, Vec3 d, float tmin, float tm
     return true;
 }
 
+// The fast hit h's t recomputed from its triangle (triangle.h: refined_t), found
+// through Hit::slot in the layout traversal T reads.
+template <Traversal T>
+BBH_HD float refined_closest_t(const BBHView& bvh, const Ray& ray, const Hit& h) {
+    if constexpr (T == Traversal::Wide) return refined_hit_t(bvh.wide_blocks, h.slot, ray, h.t);
+    else if constexpr (T == Traversal::Wide8) return refined_hit_t(bvh.wide8_blocks, h.slot, ray, h.t);
+    else {
+        const Vec3* p = bvh.verts + 3 * size_t(h.slot);
+        return refined_t(ray, p[0], p[1], p[2], h.t);
+    }
+}
+
+// One ray in the tree's frame. Fast mode sends a ray whose origin lies outside the region it
+// serves (frame.h: FastModeLimits) through the robust tests, and refines the t of its hits
+// (closest and any-hit alike, so that an any-hit query's t is never below the closest hit's);
+// robust mode's t is its test's own.
+template <Traversal T, bool AnyHit, class Isect, class Counter>
+BBH_HD Hit trace_in_frame(const BBHView& bvh, const Ray& ray, Counter& counter) {
+    if constexpr (!Isect::conservative_boxes) {
+        if (!bvh.fast_limits.fast_origin(ray.o)) return trace_ray<T, AnyHit, RobustIntersector>(bvh, ray, counter);
+        Hit h = trace_ray<T, AnyHit, Isect>(bvh, ray, counter);
+        if (h.found()) h.t = refined_closest_t<T>(bvh, ray, h);
+        return h;
+    } else {
+        return trace_ray<T, AnyHit, Isect>(bvh, ray, counter);
+    }
+}
+
 template <Traversal T, bool AnyHit, class Isect, class Counter>
 BBH_HD Hit trace_one(const BBHView& bvh, Vec3 o, Vec3 d, float tmin, float tmax, Counter& counter) {
     Ray ray;
     float t_back;
     if (!ray_to_frame(bvh.frame_exp, o, d, tmin, tmax, ray, t_back)) return Hit{};
-    Hit h = trace_ray<T, AnyHit, Isect>(bvh, ray, counter);
+    Hit h = trace_in_frame<T, AnyHit, Isect>(bvh, ray, counter);
     h.t *= t_back;  // exact; a miss keeps kInf
     return h;
 }

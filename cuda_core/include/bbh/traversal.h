@@ -173,11 +173,12 @@ BBH_HD Hit trace_ray(const BBHView& bvh, const Ray& ray, Counter& counter) {
         return best.found() ? best : Hit{};  // blocks store the caller's triangle index already
     }
     if constexpr (T == Traversal::Wide8) {
-        const Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
+        const Wide8View w = make_wide8_view(bvh);
         detail::traverse_wide8<AnyHit, Isect>(w, ray, rd, best, counter);
         return best.found() ? best : Hit{};
     }
     if (!best.found()) return Hit{};
+    best.slot = best.prim;  // the leaf-order index locates the vertices
     best.prim = bvh.prim_ids[best.prim];
     return best;
 }

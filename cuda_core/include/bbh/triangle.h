@@ -25,6 +25,21 @@ BBH_HD bool intersect_moller_trumbore(const Ray& r, Vec3 p0, Vec3 p1, Vec3 p2, f
     return true;
 }
 
+// Moller-Trumbore's t for the hit triangle p0 p1 p2, recomputed once the closest hit is known.
+// Its own t divides two dot products that both cancel where the ray grazes the triangle (a
+// relative error of about eps / cos, eps = 2^-24: the fast tail of issue 24), so here t is the
+// distance to the triangle's plane in double: the differences of float coordinates are exact
+// there, the edge products too, and t is float64's rounded once. A result outside the ray's
+// (tmin, tmax) (within rounding of an end), or not finite, keeps the test's own t, which was
+// inside. The same rays and triangles give the same t on every path, ISA and target.
+BBH_HD float refined_t(const Ray& r, Vec3 p0, Vec3 p1, Vec3 p2, float t) {
+    const Vec3d a = to_double(p0), e1 = to_double(p1) - a, e2 = to_double(p2) - a;
+    const Vec3d n = cross(e1, e2);
+    const double td = dot(a - to_double(r.o), n) / dot(to_double(r.d), n);
+    const float tf = float(td);
+    return tf > r.tmin && tf < r.tmax ? tf : t;  // NaN fails
+}
+
 // Per-ray constants of the watertight test: the axis permutation that makes z the dominant
 // direction axis, and the shear that maps the ray onto +z.
 template <typename Real>

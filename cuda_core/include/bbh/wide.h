@@ -33,6 +33,22 @@ struct alignas(16) TriBlock {
     int32_t prim[kWideWidth];  // the caller's triangle index
 };
 
+// The vertices of the triangle at Hit::slot `slot` (4 x block + lane) of a wide layout.
+BBH_HD void block_triangle(const TriBlock* blocks, int32_t slot, Vec3& p0, Vec3& p1, Vec3& p2) {
+    const TriBlock& b = blocks[slot / kWideWidth];
+    const int k = slot % kWideWidth;
+    p0 = Vec3{b.p[0][0][k], b.p[0][1][k], b.p[0][2][k]};
+    p1 = Vec3{b.p[1][0][k], b.p[1][1][k], b.p[1][2][k]};
+    p2 = Vec3{b.p[2][0][k], b.p[2][1][k], b.p[2][2][k]};
+}
+
+// The fast closest hit's t from its triangle's vertices (triangle.h: refined_t).
+BBH_HD float refined_hit_t(const TriBlock* blocks, int32_t slot, const Ray& r, float t) {
+    Vec3 p0, p1, p2;
+    block_triangle(blocks, slot, p0, p1, p2);
+    return refined_t(r, p0, p1, p2, t);
+}
+
 struct WideView {
     const WideNode* nodes = nullptr;
     uint32_t node_count = 0;
@@ -103,10 +119,10 @@ BBH_HD uint32_t box_entry4(const WideNode& n, const Ray& r, float limit, float d
 // Moller-Trumbore on four lanes at once, with the same operations in the same order as
 // intersect_moller_trumbore (no FMA contraction: the build passes -ffp-contract=off), so a
 // triangle gives bitwise the same t, u, v whichever layout traced it. Returns the lanes that
-// hit in (tmin, best.t); the nearest of them is taken into best. TieByPrim: a hit at exactly
-// best.t replaces it when its triangle index is lower (nearer_by_prim).
+// hit in (tmin, best.t); the nearest of them is taken into best (with Hit::slot slot0 + lane).
+// TieByPrim: a hit at exactly best.t replaces it when its triangle index is lower (nearer_by_prim).
 template <bool TieByPrim = false>
-BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
+BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best, int32_t slot0) {
     float tt[kWideWidth], uu[kWideWidth], vv[kWideWidth];
     uint32_t mask;
 #if BBH_SSE
@@ -172,7 +188,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
     for (; mask; mask &= mask - 1) {
         const int k = lowest_bit(mask);
         if (TieByPrim ? nearer_by_prim(tt[k], b.prim[k], best) : tt[k] < best.t) {
-            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = b.prim[k];
+            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = b.prim[k]; best.slot = slot0 + k;
             found = k;
         }
     }
@@ -182,7 +198,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best) {
 // The watertight test on a block's triangles in lane order; TieByPrim as intersect_block_fast
 // (the 8-wide walks: ties at equal t go to the lower triangle index, see tie_limit).
 template <bool TieByPrim = false>
-BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>& w, Hit& best) {
+BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>& w, Hit& best, int32_t slot0) {
     int found = -1;
     for (int k = 0; k < kWideWidth; ++k) {
         if (b.prim[k] < 0) continue;
@@ -193,7 +209,7 @@ BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>&
         if (!TieByPrim ? intersect_watertight<float>(w, p0, p1, p2, best.t, t, u, v)
                        : intersect_watertight<float>(w, p0, p1, p2, tie_limit(best.t), t, u, v) &&
                              nearer_by_prim(t, b.prim[k], best)) {
-            best.t = t; best.u = u; best.v = v; best.prim = b.prim[k];
+            best.t = t; best.u = u; best.v = v; best.prim = b.prim[k]; best.slot = slot0 + k;
             found = k;
         }
     }
@@ -207,9 +223,10 @@ BBH_HD bool test_wide_leaf(const WideView& w, int32_t first_block, uint32_t tris
     for (uint32_t b = 0; b < blocks; ++b) {
         const uint32_t lanes = tris - b * kWideWidth;
         for (uint32_t k = 0; k < lanes && k < uint32_t(kWideWidth); ++k) counter.record_triangle_test();
+        const int32_t slot0 = int32_t(kWideWidth * (uint32_t(first_block) + b));
         int found;
-        if constexpr (Isect::conservative_boxes) found = intersect_block_robust(w.blocks[first_block + b], rd, best);
-        else found = intersect_block_fast(w.blocks[first_block + b], ray, best);
+        if constexpr (Isect::conservative_boxes) found = intersect_block_robust(w.blocks[first_block + b], rd, best, slot0);
+        else found = intersect_block_fast(w.blocks[first_block + b], ray, best, slot0);
         if (AnyHit && found >= 0) return true;
     }
     return false;

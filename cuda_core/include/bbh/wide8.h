@@ -8,6 +8,7 @@
 // the scalar test build, the CUDA device) it runs the plain loops below, with the very same
 // operations in the same order, so every target returns bitwise the same hits and counters.
 #pragma once
+#include "node.h"
 #include "shared_leaf.h"
 #include "wide.h"
 
@@ -49,10 +50,12 @@ struct Wide8View {
     const TriBlock* blocks = nullptr;
     bool prefetch = false;
     SharedLeafTable shared{};  // the robust packets' shared-vertex leaves, where the tree has them
+    float fused_origin_limit = kInf;  // FastModeLimits': which rays take the fused slab planes
 };
 
-BBH_HD Wide8View make_wide8_view(const Node8* nodes, uint32_t node_count, const TriBlock* blocks) {
-    return Wide8View{nodes, node_count, blocks, node_count > kWide8PrefetchNodes, SharedLeafTable{}};
+BBH_HD Wide8View make_wide8_view(const BBHView& bvh) {
+    return Wide8View{bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks, bvh.wide8_node_count > kWide8PrefetchNodes,
+                     SharedLeafTable{}, bvh.fast_limits.fused_origin_limit};
 }
 
 namespace detail {
@@ -62,12 +65,13 @@ namespace detail {
 // distances exactly (rounding is monotone) and the per-axis min/max disappear.
 //
 // Fast mode takes each plane's distance as one fused multiply-subtract, plane * inv - o * inv
-// (o * inv per ray), where the ray allows it (fused): every o * inv finite. That rounds once
-// where (plane - o) * inv rounds twice, and both are as far from the exact distance (within
-// an ulp of the larger of plane and o, times inv); a zero direction component (inv = +-2^126,
-// safe_inverse) makes o * inv exact, so such planes come out exactly as before. Rays far
-// enough out for an o * inv to overflow, and robust mode (whose slab padding is derived for
-// the unfused form), keep (plane - o) * inv.
+// (o * inv per ray), where the ray allows it (fused): every |o_a| within the tree's
+// fused_origin_limit (frame.h) and every o * inv finite. That rounds once where (plane - o) *
+// inv rounds twice, but o * inv's own rounding, eps |o| |inv|, does not shrink with the
+// distance to the box: an origin far from the world's origin (an offset mesh) would get boxes
+// culled that it enters. A zero direction component (inv = +-2^126, safe_inverse) makes
+// o * inv exact, so such planes come out exactly as before. Other rays, and robust mode (whose
+// slab padding is derived for the unfused form), keep (plane - o) * inv.
 struct Box8Ray {
     int near_off[3], far_off[3];  // float offsets into the node: a * 8 (+ 24 for hi)
     uint32_t zero_axes;           // robust mode: axes whose direction component is exactly 0
@@ -87,7 +91,12 @@ BBH_HD float fused_slab(float plane, float inv, float o_inv) {
 #endif
 }
 
-BBH_HD Box8Ray make_box8_ray(const Ray& r) {
+// Whether origin o may take the fused planes (fused_limit: Wide8View::fused_origin_limit).
+BBH_HD bool fused_origin(Vec3 o, float fused_limit) {
+    return max_f(max_f(fabsf(o.x), fabsf(o.y)), fabsf(o.z)) <= fused_limit;
+}
+
+BBH_HD Box8Ray make_box8_ray(const Ray& r, float fused_limit) {
     Box8Ray b;
     for (int a = 0; a < 3; ++a) {
         const bool neg = r.inv[a] < 0.0f;
@@ -97,7 +106,7 @@ BBH_HD Box8Ray make_box8_ray(const Ray& r) {
         b.inv[a] = r.inv[a];
         b.o_inv[a] = r.o[a] * r.inv[a];
     }
-    b.fused = is_finite(b.o_inv[0]) && is_finite(b.o_inv[1]) && is_finite(b.o_inv[2]);
+    b.fused = is_finite(b.o_inv[0]) && is_finite(b.o_inv[1]) && is_finite(b.o_inv[2]) && fused_origin(r.o, fused_limit);
     b.zero_axes = uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2;
     b.tmin = r.tmin;
 #if BBH_AVX2
@@ -213,7 +222,7 @@ inline MollerTrumbore8 moller_trumbore8(const __m256 p0[3], const __m256 e1[3], 
 // it has one, as two intersect_block_fast calls would. lanes masks the triangles tested (0x0F:
 // b0's only, b1 then being b0 again).
 template <bool AnyHit>
-BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best,
+BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, const Ray& r, Hit& best, int32_t slot0,
                                      uint32_t lanes = 0xFFu) {
     auto ld = [&](int v, int a) { return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])),
                                                               _mm_load_ps(b1.p[v][a]), 1); };
@@ -248,7 +257,7 @@ BBH_HD int intersect_block_pair_fast(const TriBlock& b0, const TriBlock& b1, con
         const int k = lowest_bit(mask);
         const int32_t prim = k < 4 ? b0.prim[k] : b1.prim[k - 4];
         if (nearer_by_prim(tt[k], prim, best)) {
-            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = prim;
+            best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = prim; best.slot = slot0 + k;
             found = k;
         }
     }
@@ -372,7 +381,7 @@ __attribute__((always_inline)) inline __m256 watertight_in_range(const Watertigh
 // first block with a hit.
 template <bool AnyHit>
 BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, const WatertightRay<float>& w,
-                                       Hit& best) {
+                                       Hit& best, int32_t slot0) {
     const TriBlock& hi_block = b1 ? *b1 : b0;
     auto ld = [&](int v, int a) {
         return _mm256_insertf128_ps(_mm256_castps128_ps256(_mm_load_ps(b0.p[v][a])), _mm_load_ps(hi_block.p[v][a]), 1);
@@ -421,7 +430,7 @@ BBH_HD int intersect_block_pair_robust(const TriBlock& b0, const TriBlock* b1, c
             if (!intersect_robust(w, q0, q1, q2, tmax, t, u, v)) continue;
         }
         if (!nearer_by_prim(t, blk.prim[j], best)) continue;
-        best.t = t; best.u = u; best.v = v; best.prim = blk.prim[j];
+        best.t = t; best.u = u; best.v = v; best.prim = blk.prim[j]; best.slot = slot0 + k;
         found = k;
     }
     return found;
@@ -447,27 +456,29 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
         for (uint32_t k = 0; k < tris; ++k) counter.record_triangle_test();
     const uint32_t blocks = (tris + kWideWidth - 1) / kWideWidth;
     const TriBlock* b = w.blocks + first_block;
+    // Hit::slot of lane k of block i (k >= 4: of block i + 1, which follows it) is slot0(i) + k.
+    auto slot0 = [first_block](uint32_t i) { return int32_t(kWideWidth * (uint32_t(first_block) + i)); };
     uint32_t i = 0;
 #if BBH_AVX2
     if constexpr (!Isect::conservative_boxes) {
         if (blocks <= 2) {  // every leaf of up to eight triangles: one AVX step, no branch on its size
             const bool two = blocks == 2;
-            return intersect_block_pair_fast<AnyHit>(b[0], b[two ? 1 : 0], ray, best, two ? 0xFFu : 0x0Fu) >= 0 &&
+            return intersect_block_pair_fast<AnyHit>(b[0], b[two ? 1 : 0], ray, best, slot0(0), two ? 0xFFu : 0x0Fu) >= 0 &&
                    AnyHit;
         }
         for (; i + 1 < blocks; i += 2)
-            if (intersect_block_pair_fast<AnyHit>(b[i], b[i + 1], ray, best) >= 0 && AnyHit) return true;
+            if (intersect_block_pair_fast<AnyHit>(b[i], b[i + 1], ray, best, slot0(i)) >= 0 && AnyHit) return true;
     } else {
         for (; i < blocks; i += 2)
-            if (intersect_block_pair_robust<AnyHit>(b[i], i + 1 < blocks ? &b[i + 1] : nullptr, rd, best) >= 0 &&
+            if (intersect_block_pair_robust<AnyHit>(b[i], i + 1 < blocks ? &b[i + 1] : nullptr, rd, best, slot0(i)) >= 0 &&
                 AnyHit)
                 return true;
     }
 #endif
     for (; i < blocks; ++i) {
         int found;
-        if constexpr (Isect::conservative_boxes) found = intersect_block_robust<true>(b[i], rd, best);
-        else found = intersect_block_fast<true>(b[i], ray, best);
+        if constexpr (Isect::conservative_boxes) found = intersect_block_robust<true>(b[i], rd, best, slot0(i));
+        else found = intersect_block_fast<true>(b[i], ray, best, slot0(i));
         if (AnyHit && found >= 0) return true;
     }
     return false;
@@ -551,7 +562,7 @@ struct Wide8Walk {
         best = Hit{};
         best.t = r.tmax;
         counter = Counter{};
-        br = make_box8_ray(r);
+        br = make_box8_ray(r, w.fused_origin_limit);
         child = 0;
         tris = 0;
         sp = 0;
@@ -559,7 +570,9 @@ struct Wide8Walk {
     }
 
     // Visits the current node or leaf and moves to the next entry; false when the walk is over.
-    BBH_HD bool step(const Wide8View& w) {
+    // Always inlined, as enter_node: left to the compiler's size heuristics, both went out of
+    // line when the batch loop grew (issue 24's far-origin step), a call per node visit.
+    BBH_HD_INLINED bool step(const Wide8View& w) {
         if (tris == 0) {
             if (enter_node(w)) return true;
         } else if (test_wide8_leaf<AnyHit, Isect>(w, child, tris, ray, rd, best, counter)) {
@@ -577,7 +590,7 @@ struct Wide8Walk {
 
 private:
     // Slab-tests node `child`'s children; true when one of them is the next entry.
-    BBH_HD bool enter_node(const Wide8View& w) {
+    BBH_HD_INLINED bool enter_node(const Wide8View& w) {
         const Node8& n = w.nodes[child];
         alignas(32) float dist[kWide8Width];
         const uint32_t hits = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);

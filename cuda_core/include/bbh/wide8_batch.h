@@ -146,8 +146,94 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
     p.tmin = _mm256_blendv_ps(zero, tmin, use);
     p.t = _mm256_blendv_ps(_mm256_set1_ps(-kInf), tmax, use);
     p.u = p.v = zero;
-    p.prim = _mm256_set1_epi32(-1);
+    p.prim = p.slot = _mm256_set1_epi32(-1);
     return lanes;
+}
+
+// Lanes whose origin (in the frame) lies outside the region fast mode serves (frame.h).
+inline uint32_t far_origin_lanes(const FastModeLimits& lim, const Packet8& p) {
+    const float lo[3] = {lim.fast_origins.lo.x, lim.fast_origins.lo.y, lim.fast_origins.lo.z};
+    const float hi[3] = {lim.fast_origins.hi.x, lim.fast_origins.hi.y, lim.fast_origins.hi.z};
+    __m256 in = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    for (int a = 0; a < 3; ++a)
+        in = _mm256_and_ps(in, _mm256_and_ps(_mm256_cmp_ps(p.o[a], _mm256_set1_ps(lo[a]), _CMP_GE_OQ),
+                                             _mm256_cmp_ps(p.o[a], _mm256_set1_ps(hi[a]), _CMP_LE_OQ)));
+    return ~uint32_t(_mm256_movemask_ps(in)) & 0xFFu;
+}
+
+// refined_t (triangle.h) of the hits in `lanes` of a group: t[k] of lane k's hit on the
+// triangle at Hit::slot slot[k], ray r[k]. The operations of refined_t in the same order, in
+// AVX2 double four lanes at a time (IEEE operations: bitwise the scalar results). The
+// vertices are gathered with 32-bit offsets:
+// layouts of more than kMaxGatherBlocks blocks take the scalar calls.
+constexpr int kBlockFloats = int(sizeof(TriBlock) / sizeof(float));  // p[3][3][4] first, then prim[4]
+static_assert(sizeof(TriBlock) == 40 * sizeof(float), "TriBlock layout");
+constexpr uint32_t kMaxGatherBlocks = uint32_t(INT32_MAX / kBlockFloats);
+
+// o, d, tmin: the group's rays in the frame (Packet8's, as loaded); tmax their ranges' ends.
+// Out of line, as the rare steps of trace_wide8_batch: that loop's own code is kept small, so
+// that the compiler's size heuristics keep inlining the walks into it.
+__attribute__((noinline)) void refined_t_lanes(const TriBlock* blocks, uint32_t block_count, const int32_t* slot,
+                                               const __m256 o[3], const __m256 d[3], __m256 tmin, __m256 tmax,
+                                               uint32_t lanes, float* t) {
+    if (!lanes) return;
+    if (block_count > kMaxGatherBlocks) {
+        alignas(32) float ox[8], oy[8], oz[8], dx[8], dy[8], dz[8], lo[8], hi[8];
+        _mm256_store_ps(ox, o[0]); _mm256_store_ps(oy, o[1]); _mm256_store_ps(oz, o[2]);
+        _mm256_store_ps(dx, d[0]); _mm256_store_ps(dy, d[1]); _mm256_store_ps(dz, d[2]);
+        _mm256_store_ps(lo, tmin); _mm256_store_ps(hi, tmax);
+        for (; lanes; lanes &= lanes - 1) {
+            const int k = lowest_bit(lanes);
+            const Ray r{{ox[k], oy[k], oz[k]}, {dx[k], dy[k], dz[k]}, {0.0f, 0.0f, 0.0f}, lo[k], hi[k]};
+            t[k] = refined_hit_t(blocks, slot[k], r, t[k]);
+        }
+        return;
+    }
+    const __m256 use = lane_mask(lanes);
+    const __m256i s = _mm256_and_si256(_mm256_load_si256(reinterpret_cast<const __m256i*>(slot)),
+                                       _mm256_castps_si256(use));  // lanes without a hit read slot 0
+    // float offset of p[0][0][lane] in the blocks: block * kBlockFloats + lane
+    const __m256i base = _mm256_add_epi32(_mm256_mullo_epi32(_mm256_srai_epi32(s, 2), _mm256_set1_epi32(kBlockFloats)),
+                                          _mm256_and_si256(s, _mm256_set1_epi32(kWideWidth - 1)));
+    const float* f = reinterpret_cast<const float*>(blocks);
+    __m256 vert[3][3];  // [vertex][axis]
+    for (int v = 0; v < 3; ++v)
+        for (int a = 0; a < 3; ++a)
+            vert[v][a] = _mm256_i32gather_ps(f, _mm256_add_epi32(base, _mm256_set1_epi32((3 * v + a) * kWideWidth)), 4);
+    __m128 half_t[2];
+    for (int h = 0; h < 2; ++h) {  // lanes 0-3, then 4-7
+        auto wide = [h](__m256 x) { return _mm256_cvtps_pd(h ? _mm256_extractf128_ps(x, 1) : _mm256_castps256_ps128(x)); };
+        const __m256d ax = wide(vert[0][0]), ay = wide(vert[0][1]), az = wide(vert[0][2]);
+        const __m256d e1x = _mm256_sub_pd(wide(vert[1][0]), ax), e1y = _mm256_sub_pd(wide(vert[1][1]), ay),
+                      e1z = _mm256_sub_pd(wide(vert[1][2]), az);
+        const __m256d e2x = _mm256_sub_pd(wide(vert[2][0]), ax), e2y = _mm256_sub_pd(wide(vert[2][1]), ay),
+                      e2z = _mm256_sub_pd(wide(vert[2][2]), az);
+        // n = cross(e1, e2)
+        const __m256d nx = _mm256_sub_pd(_mm256_mul_pd(e1y, e2z), _mm256_mul_pd(e1z, e2y));
+        const __m256d ny = _mm256_sub_pd(_mm256_mul_pd(e1z, e2x), _mm256_mul_pd(e1x, e2z));
+        const __m256d nz = _mm256_sub_pd(_mm256_mul_pd(e1x, e2y), _mm256_mul_pd(e1y, e2x));
+        auto dot = [](__m256d x0, __m256d y0, __m256d z0, __m256d x1, __m256d y1, __m256d z1) {
+            return _mm256_add_pd(_mm256_add_pd(_mm256_mul_pd(x0, x1), _mm256_mul_pd(y0, y1)), _mm256_mul_pd(z0, z1));
+        };
+        const __m256d num = dot(_mm256_sub_pd(ax, wide(o[0])), _mm256_sub_pd(ay, wide(o[1])),
+                                _mm256_sub_pd(az, wide(o[2])), nx, ny, nz);
+        const __m256d den = dot(wide(d[0]), wide(d[1]), wide(d[2]), nx, ny, nz);
+        half_t[h] = _mm256_cvtpd_ps(_mm256_div_pd(num, den));
+    }
+    const __m256 tf = _mm256_insertf128_ps(_mm256_castps128_ps256(half_t[0]), half_t[1], 1);
+    const __m256 in = _mm256_and_ps(_mm256_cmp_ps(tf, tmin, _CMP_GT_OQ), _mm256_cmp_ps(tf, tmax, _CMP_LT_OQ));
+    _mm256_store_ps(t, _mm256_blendv_ps(_mm256_load_ps(t), tf, _mm256_and_ps(in, use)));
+}
+
+// Fast mode's rays from origins too far for the fast tests: the robust one-ray walk. Out of
+// line, so that its code does not crowd the fast loops' (see refined_t_lanes).
+template <bool AnyHit>
+__attribute__((noinline)) Hit robust_wide8_walk(const Wide8View& w, const Ray& ray) {
+    Hit h;
+    h.t = ray.tmax;
+    ProductionMode c;
+    traverse_wide8<AnyHit, RobustIntersector>(w, ray, RobustIntersector::prepare(ray), h, c);
+    return h;
 }
 
 }  // namespace detail
@@ -156,8 +242,9 @@ template <bool AnyHit, class Isect>
 void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
                        CounterTotals& totals) {
     using namespace detail;
-    Wide8View w = make_wide8_view(bvh.wide8_nodes, bvh.wide8_node_count, bvh.wide8_blocks);
+    Wide8View w = make_wide8_view(bvh);
     w.shared = bvh.wide8_shared;
+    constexpr bool kFast = !Isect::conservative_boxes;
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     // Incoherent groups: their fast rays on trees that outgrow the caches go through two
     // interleaved walks (wide8_walks.h), the others one by one.
@@ -189,7 +276,9 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         }
         Packet8 p;
         float t_back[kPacketLanes];
-        const uint32_t lanes = load_packet(bvh, rays, first, count, p, t_back);
+        const uint32_t traced = load_packet(bvh, rays, first, count, p, t_back);
+        const uint32_t far = kFast ? traced & far_origin_lanes(bvh.fast_limits, p) : 0u;
+        const uint32_t lanes = traced & ~far;  // the lanes the fast (or robust) walks below trace
         // The one-ray walks (incoherent groups, and the packet's own fallback) read Rays.
         alignas(32) float o[3][kPacketLanes], d[3][kPacketLanes], inv[3][kPacketLanes], tmin[kPacketLanes],
             tmax[kPacketLanes];
@@ -208,24 +297,39 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             same_octant = same_octant && (neg == 0 || neg == lanes);
         }
         const bool packet = __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree);
+        alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
+        alignas(32) int32_t prim[kPacketLanes], slot[kPacketLanes];
+        // Fast mode's lanes from too far (rare): each through the robust walk.
+        auto trace_far = [&] {
+            for (uint32_t m = far; m; m &= m - 1) {
+                const int k = lowest_bit(m);
+                const Hit h = robust_wide8_walk<AnyHit>(w, r[k]);
+                t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
+            }
+        };
         if (!packet && interleave) {
+            if (far) trace_far();
             for (int k = 0; k < count; ++k) {
                 if (lanes >> k & 1) {
                     walks.add(QueuedRay{r[k], first + k, t_back[k]});
-                } else {
-                    out.write_miss(first + k);
-                    ++totals.rays;
+                    continue;
                 }
+                const bool hit = (far >> k & 1) && prim[k] >= 0;
+                out.t[first + k] = hit ? t[k] * t_back[k] : kInf;
+                out.u[first + k] = hit ? u[k] : 0.0f;
+                out.v[first + k] = hit ? v[k] : 0.0f;
+                out.prim[first + k] = hit ? prim[k] : -1;
+                ++totals.rays;
+                totals.hits += hit;
             }
             walks.run(w, out, totals, false);
             continue;
         }
-        alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
-        alignas(32) int32_t prim[kPacketLanes];
         if (packet) {
             traverse_wide8_packet<AnyHit, Isect>(w, r, lanes, p);
             _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
             _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
+            _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
         } else {  // one ray at a time
             typename Isect::RayData rd[kPacketLanes];
             if constexpr (Isect::conservative_boxes) {
@@ -240,12 +344,18 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                     ProductionMode c;
                     traverse_wide8<AnyHit, Isect>(w, r[k], rd[k], h, c);
                 }
-                t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
+                t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim; slot[k] = h.slot;
             }
+        }
+        if constexpr (kFast) {  // the fast hits' t, refined (triangle.h: refined_t)
+            const uint32_t found = lanes & ~uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
+                                                _mm256_load_si256(reinterpret_cast<const __m256i*>(prim)))));
+            refined_t_lanes(w.blocks, bvh.wide8_block_count, slot, p.o, p.d, p.tmin, _mm256_load_ps(tmax), found, t);
+            if (far) trace_far();
         }
         for (int k = 0; k < count; ++k) {
             const int64_t i = first + k;
-            const bool hit = (lanes >> k & 1) && prim[k] >= 0;
+            const bool hit = (traced >> k & 1) && prim[k] >= 0;
             out.t[i] = hit ? t[k] * t_back[k] : kInf;
             out.u[i] = hit ? u[k] : 0.0f;
             out.v[i] = hit ? v[k] : 0.0f;

@@ -28,6 +28,7 @@ struct Packet8 {
     __m256 o[3], d[3], inv[3], tmin;
     __m256 t, u, v;  // best hit so far (t = the ray's tmax while none)
     __m256i prim;    // -1 while none
+    __m256i slot;    // Hit::slot of the best hit (fast mode)
 };
 
 struct PacketEntry {
@@ -52,11 +53,12 @@ inline __m256 nearer_by_prim_lanes(__m256 t, __m256i prim, const Packet8& p) {
     return _mm256_or_ps(_mm256_cmp_ps(t, p.t, _CMP_LT_OQ), tie);
 }
 
-// Moller-Trumbore of one triangle (lane k of block b) against every ray of the packet, in the
-// operations of intersect_block_pair_fast; rays in `lanes` that hit nearer take the hit. No
+// Moller-Trumbore of one triangle (lane k of block b, Hit::slot `slot`) against every ray of the
+// packet, in the operations of intersect_block_pair_fast; rays in `lanes` that hit nearer take
+// the hit. No
 // early exit when no ray hits: that branch mispredicts on incoherent rays and cost more than
 // the blends it skips (the icosahedron's packets: a third of their time).
-inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m256 lanes) {
+inline void intersect_packet_triangle(const TriBlock& b, int k, int32_t slot, Packet8& p, __m256 lanes) {
     __m256 p0[3], e1[3], e2[3];
     for (int a = 0; a < 3; ++a) {
         p0[a] = _mm256_set1_ps(b.p[0][a][k]);
@@ -77,6 +79,8 @@ inline void intersect_packet_triangle(const TriBlock& b, int k, Packet8& p, __m2
     p.u = _mm256_blendv_ps(p.u, u, ok);
     p.v = _mm256_blendv_ps(p.v, v, ok);
     p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(prim), ok));
+    p.slot = _mm256_castps_si256(
+        _mm256_blendv_ps(_mm256_castsi256_ps(p.slot), _mm256_castsi256_ps(_mm256_set1_epi32(slot)), ok));
 }
 
 // The watertight test's per-ray constants for a packet: shears and axis permutations as lanes
@@ -292,18 +296,20 @@ inline __m256 lane_mask(uint32_t bits) {
 template <bool AnyHit, class Isect>
 inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t child, uint32_t tris, Packet8& p) {
     alignas(32) float t[8], u[8], v[8];
-    alignas(32) int32_t prim[8];
+    alignas(32) int32_t prim[8], slot[8];
     _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
     _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
+    _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
     Wide8Walk<AnyHit, Isect, ProductionMode> walk;
     walk.start(w, rays[k], Isect::prepare(rays[k]));
-    walk.best = Hit{t[k], u[k], v[k], prim[k]};
+    walk.best = Hit{t[k], u[k], v[k], prim[k], slot[k]};
     walk.child = child;
     walk.tris = tris;
     while (walk.step(w)) {}
-    t[k] = walk.best.t; u[k] = walk.best.u; v[k] = walk.best.v; prim[k] = walk.best.prim;
+    t[k] = walk.best.t; u[k] = walk.best.u; v[k] = walk.best.v; prim[k] = walk.best.prim; slot[k] = walk.best.slot;
     p.t = _mm256_load_ps(t); p.u = _mm256_load_ps(u); p.v = _mm256_load_ps(v);
     p.prim = _mm256_load_si256(reinterpret_cast<const __m256i*>(prim));
+    p.slot = _mm256_load_si256(reinterpret_cast<const __m256i*>(slot));
 }
 
 // Closest hits of the rays in `lanes` (bits of rays[0..7]; each already in the tree's frame).
@@ -321,9 +327,11 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     const __m256 any_zero = _mm256_or_ps(_mm256_or_ps(zero_axis[0], zero_axis[1]), zero_axis[2]);
     const bool axis_parallel = kRobust && !_mm256_testz_ps(any_zero, any_zero);
     __m256 o_inv[3], fused = _mm256_castsi256_ps(_mm256_set1_epi32(-1));  // lanes as Box8Ray::fused
+    const __m256 fused_limit = _mm256_set1_ps(w.fused_origin_limit);
     for (int a = 0; a < 3; ++a) {
         o_inv[a] = _mm256_mul_ps(p.o[a], p.inv[a]);
         fused = _mm256_and_ps(fused, finite_lanes(o_inv[a]));
+        fused = _mm256_and_ps(fused, _mm256_cmp_ps(_mm256_andnot_ps(_mm256_set1_ps(-0.0f), p.o[a]), fused_limit, _CMP_LE_OQ));
     }
     const bool all_fused = !kRobust && _mm256_movemask_ps(fused) == 0xFF;
     uint32_t done = 0;  // any-hit: rays that have their hit
@@ -416,7 +424,9 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
                         intersect_packet_triangle_robust(b[i / kWideWidth], int(i % kWideWidth), p, act, limit, wp, rays);
                 }
             } else {
-                for (uint32_t i = 0; i < tris; ++i) intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), p, act);
+                for (uint32_t i = 0; i < tris; ++i)
+                    intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), int32_t(uint32_t(child) * kWideWidth + i),
+                                              p, act);
             }
             if constexpr (AnyHit) {
                 done |= active & uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(

@@ -44,7 +44,7 @@ public:
                 }
                 stepped = true;
                 if (!walk_[j].step(w)) {
-                    finish(j, out, totals);
+                    finish(j, w, out, totals);
                     live_[j] = false;
                 }
             }
@@ -63,17 +63,20 @@ private:
                 live_[j] = true;
                 break;
             }
-            finish(j, out, totals);  // an empty tree: a miss
+            finish(j, w, out, totals);  // an empty tree: a miss
         }
         if (taken_ == queued_) taken_ = queued_ = 0;
         return live_[j];
     }
 
-    void finish(int j, const HitBatch& out, CounterTotals& totals) {
+    void finish(int j, const Wide8View& w, const HitBatch& out, CounterTotals& totals) {
         const Hit& h = walk_[j].best;
         const int64_t i = ray_[j].index;
         const bool hit = h.found();
-        out.t[i] = hit ? h.t * ray_[j].t_back : kInf;
+        float t = h.t;
+        if constexpr (!Isect::conservative_boxes)  // the fast hit's t, refined (triangle.h: refined_t)
+            if (hit) t = refined_hit_t(w.blocks, h.slot, ray_[j].ray, t);
+        out.t[i] = hit ? t * ray_[j].t_back : kInf;
         out.u[i] = hit ? h.u : 0.0f;
         out.v[i] = hit ? h.v : 0.0f;
         out.prim[i] = hit ? h.prim : -1;
