@@ -10,55 +10,16 @@ A Part is one mesh with one ray batch and what the rays must do:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from . import geometry as g
+from . import cases_fast_mode as fm
+from .part import Case, Part, split
 
-INF = float("inf")
 F32 = np.float32
 
 
-@dataclass
-class Part:
-    name: str
-    vertices: np.ndarray
-    faces: np.ndarray
-    origins: np.ndarray
-    directions: np.ndarray
-    expect: object = "reference"
-    tmin: object = 0.0
-    tmax: object = INF
-    scored: bool = True            # False: reported, but not part of the pass/fail criterion
-    source_prim: np.ndarray | None = None   # case 8: the triangle each ray starts on
-    self_hit_t: float = 0.0        # case 8: hits nearer than this (or on source_prim) are self-hits
-    builders: tuple = (("median", {}),)     # case 7 adds SAH builds; ours runs every one
-    all_traversals: bool = False   # case 7: ours checks every traversal against brute force
-    error_ok: bool = False         # case 9: a clear ValueError (bad vertices) is an accepted answer
-    info: dict = field(default_factory=dict)
-
-    @property
-    def rays(self) -> int:
-        return len(self.origins)
-
-
-@dataclass
-class Case:
-    name: str
-    title: str
-    criterion: str
-    build: object                  # (rays, rng) -> list[Part]
-    # metric names (see metrics.py) that must be zero for a pass; "t_p999<=x" bounds error
-    must_be_zero: tuple = ("leaks",)
-    t_p999_max: float | None = None
-
-
-def _split(n: int, k: int) -> list[int]:
-    base = [n // k] * k
-    for i in range(n % k):
-        base[i] += 1
-    return [max(b, 1) for b in base]
+_split = split
 
 
 # -- 1 ------------------------------------------------------------------------------------
@@ -405,4 +366,14 @@ CASES = {c.name: c for c in (
     Case("invalid_inputs", "9 NaN/inf rays and vertices, zero directions, bad [tmin, tmax]",
          "invalid rays miss, valid ones hit, no NaN; bad vertices: a clear error or defined results",
          invalid_inputs, must_be_zero=("leaks", "false_hits", "nan")),
+    Case("shrinking_stack", "10 stacks of triangles shrinking 0.97x..0.9x each (sizes 1 to 1e-40)",
+         "no leaks and no false hits against float64", fm.shrinking_stacks, must_be_zero=("leaks", "false_hits")),
+    Case("offset_packets", "11 meshes offset to 1e3..1e7, rays in groups of 8 from one origin (packets)",
+         "no leaks and no false hits against float64 (rays aim inside triangles); ours: every traversal "
+         "(8-wide packets included) equals its brute force", fm.offset_packets,
+         must_be_zero=("leaks", "false_hits", "bf_mismatch")),
+    Case("far_origins", "12 origins 32..1e14 extents away (unit icosahedron from 1e9; scales 1e-20, 1e20)",
+         "no false hits and no leaks against float64", fm.far_origins, must_be_zero=("false_hits", "leaks")),
+    Case("hit_distance", "13 camera rays into 2,000 small bricks (grazing faces), also moved to 1e3",
+         "t error p99.9 <= 3e-7", fm.hit_distance, must_be_zero=(), t_p999_max=3e-7),
 )}

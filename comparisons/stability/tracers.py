@@ -7,6 +7,8 @@ fast and robust mode, Embree through embreex with its default scene flags and wi
 """
 from __future__ import annotations
 
+import numpy as np
+
 from bbh.core import BBH, TRAVERSALS, Hits, brute_force
 
 from ..peers.embreex_peer import EmbreexPeer
@@ -39,10 +41,17 @@ class OursTracer:
         return self.bvh.trace(origins, directions, tmin=tmin, tmax=tmax, traversal=traversal, robust=self.robust)
 
 
+def _at(x, mask):
+    """A scalar tmin/tmax as it is, a per-ray one at the masked rays."""
+    return x[mask] if isinstance(x, np.ndarray) else x
+
+
 def brute_force_mismatches(part, robust: bool) -> dict:
     """Ours on every builder of the part and (if asked) every traversal against the float32
-    brute force with the same intersector: the traversal must find exactly the same t and
-    primitive. Returns the mismatch count and each build's depth."""
+    brute force with the same intersector: the traversal must find exactly the same t, and the
+    same primitive unless another one is hit at that very t (a tie: the brute force and the
+    8-wide traversals take the lower index, the binary ones the first they reach). Returns the
+    mismatch count and each build's depth."""
     ref = brute_force(part.vertices, part.faces, part.origins, part.directions, part.tmin, part.tmax, robust=robust)
     traversals = list(TRAVERSALS) if part.all_traversals else ["dirheur"]
     mismatches, depths = 0, {}
@@ -52,6 +61,11 @@ def brute_force_mismatches(part, robust: bool) -> dict:
         depths[label] = ours.bvh.depth
         for trav in traversals:
             h = ours.trace(part.origins, part.directions, part.tmin, part.tmax, traversal=trav)
-            same = (h.prim == ref.prim) & ((h.t == ref.t) | (~h.hit & ~ref.hit))
+            same = (h.hit == ref.hit) & ((h.t == ref.t) | ~ref.hit)
+            tie = same & ref.hit & (h.prim != ref.prim)
+            if tie.any():  # the other triangle must really be hit at the same t
+                alone = brute_force(part.vertices, part.faces[h.prim[tie]], part.origins[tie], part.directions[tie],
+                                    _at(part.tmin, tie), _at(part.tmax, tie), robust=robust)
+                same[np.flatnonzero(tie)[alone.t != ref.t[tie]]] = False
             mismatches += int((~same).sum())
     return {"bf_mismatch": mismatches, "depths": depths, "configs": len(part.builders) * len(traversals)}
