@@ -25,6 +25,14 @@ def random_rays(vertices: np.ndarray, n: int, seed: int = 7) -> tuple[np.ndarray
     return o, d.astype(np.float32)
 
 
+def plane_t(v: np.ndarray, f: np.ndarray, prim: np.ndarray, o: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """float64 distance along each ray to the plane of its triangle prim (the t that fast mode
+    reports for a hit, rounded once to float32)."""
+    p = v.astype(np.float64)[f[prim]]
+    n = np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])
+    return ((p[:, 0] - o.astype(np.float64)) * n).sum(axis=1) / (d.astype(np.float64) * n).sum(axis=1)
+
+
 @functools.lru_cache(maxsize=None)
 def mesh_arrays(name: str):
     return bbh.named_mesh(name)

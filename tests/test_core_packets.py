@@ -8,7 +8,7 @@ import pytest
 
 import bbh
 from bbh.core import isa, set_isa, supported_isas
-from helpers import MESHES, mesh_arrays, mesh_rays
+from helpers import MESHES, mesh_arrays, mesh_rays, plane_t
 from test_core_agreement import assert_same_closest_hits
 
 
@@ -120,12 +120,14 @@ def test_any_hit_packets_find_a_hit_exactly_when_there_is_one(mesh, restore_isa)
         anyh = bvh.trace(o, d, traversal="wide8", any_hit=True)
         np.testing.assert_array_equal(anyh.hit, closest.hit, err_msg=name)
         assert np.all(anyh.t[anyh.hit] >= closest.t[anyh.hit]), name
-        # the reported triangle really is hit at the reported t: trace it alone
-        k = np.flatnonzero(anyh.hit)[:400]
-        for i in k[:: max(1, len(k) // 50)]:
-            one = bbh.BBH(v, f[[anyh.prim[i]]], builder="sah")
-            h = one.trace(o[i:i + 1], d[i:i + 1], traversal="wide8")
-            assert h.hit[0] and h.t[0] == anyh.t[i], (name, i)
+        # the reported triangle really is hit at the reported t: the barycentrics lie in it and
+        # t is the float64 distance to its plane (fast mode refines t so), within rounding
+        k = anyh.hit
+        u, w = anyh.u[k], anyh.v[k]
+        assert np.all((u >= 0) & (w >= 0) & (u + w <= 1)), name
+        exact = plane_t(v, f, anyh.prim[k], o[k], d[k])
+        np.testing.assert_array_less(np.abs(anyh.t[k] - exact), np.spacing(np.float32(exact)) + 1e-300,
+                                     err_msg=name)
 
 
 @pytest.mark.parametrize("mesh", ["bunny", "suzanne"])
@@ -296,3 +298,89 @@ def test_robust_packets_with_shared_vertices_match_the_one_ray_path(name, restor
     for isa_name in supported_isas():
         set_isa(isa_name)
         assert_bitwise(bvh.trace(o, d, traversal="wide8", robust=True), one_ray, f"{name}/{isa_name}")
+
+
+# Issue 24: far from the world's origin the fused slab planes (plane * inv - o * inv) carried the
+# rounding of o * inv, eps |o| |inv|, and culled boxes the rays enter; packets, visiting in
+# another order than one-ray walks, then reported other (farther) triangles. The bunny moved by
+# 1e5: a ray of a packet reported triangle 9761 at t = 1.13538 where float64 and the one-ray walk
+# find 55364 at t = 1.12498. Fused planes are now only for origins within a few extents of the
+# world's origin (bbh/frame.h: kFusedOriginExtents).
+OFFSETS = (0.0, 1e3, 1e4, 1e5, 1e6, 1e7)
+
+
+def offset_mesh(mesh: str, offset: float, min_steps: float = 2.0**6):
+    """The mesh translated by `offset` on every axis, scaled up where float32 would leave fewer
+    than min_steps representable values across it (the bunny at 1e7 would collapse to a point)."""
+    v, f = mesh_arrays(mesh)
+    v = v.astype(np.float64)
+    extent = float(np.ptp(v, axis=0).max())
+    scale = max(1.0, offset * 2.0**-23 * min_steps / extent)
+    return ((v - v.mean(axis=0)) * scale + offset).astype(np.float32), f
+
+
+def shared_origin_groups(v: np.ndarray, groups: int, seed: int):
+    """Groups of eight rays from one shared origin near the mesh (0.9 to 1.6 extents from its
+    centre: off its surface) at random points of its box, the directions of a group in one
+    octant: the packets of the issue."""
+    rng = np.random.default_rng(seed)
+    lo, hi = v.min(axis=0).astype(np.float64), v.max(axis=0).astype(np.float64)
+    c, e = 0.5 * (lo + hi), float((hi - lo).max())
+    u = rng.normal(size=(groups, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    o = np.repeat(c + u * e * rng.uniform(0.9, 1.6, (groups, 1)), 8, axis=0)
+    d = c + rng.uniform(-0.5, 0.5, (8 * groups, 3)) * (hi - lo) - o
+    d = np.abs(d) * np.sign(d[::8]).repeat(8, axis=0)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    return o.astype(np.float32), d.astype(np.float32)
+
+
+@pytest.mark.parametrize("offset", OFFSETS)
+@pytest.mark.parametrize("mesh", MESHES)
+def test_packets_match_the_one_ray_path_on_offset_meshes(mesh, offset, restore_isa):
+    v, f = offset_mesh(mesh, offset)
+    oc, dc = camera_rays(v, 96, 64)
+    og, dg = shared_origin_groups(v, 400, seed=int(offset) % 97)
+    o, d = np.concatenate([oc, og]), np.concatenate([dc, dg])
+    bvh = bbh.BBH(v, f, builder="sah")
+    for robust in (False, True):
+        one_ray = bvh.trace(o, d, traversal="wide8", counters=True, robust=robust)  # never packets
+        assert one_ray.hit.mean() > 0.2, "the rays must see the mesh"
+        for name in supported_isas():
+            set_isa(name)
+            assert_bitwise(bvh.trace(o, d, traversal="wide8", robust=robust), one_ray,
+                           f"{mesh} at {offset:g}, {name}, robust={robust}")
+
+
+@pytest.mark.parametrize("offset", [1e3, 1e5, 1e7])
+@pytest.mark.parametrize("mesh", ["suzanne", "ico"])
+def test_offset_packets_agree_with_float64(mesh, offset):
+    """Against the float64 reference: hit or miss the same but for rays within rounding of an
+    edge, and no hit farther than float64's nearest (the issue's symptom)."""
+    from test_scale_invariance import check_against_reference
+
+    v, f = offset_mesh(mesh, offset)
+    o, d = shared_origin_groups(v, 600, seed=3)
+    ref = bbh.brute_force(v, f, o, d, precision="float64")
+    got = bbh.BBH(v, f, builder="sah").trace(o, d, traversal="wide8")
+    check_against_reference(v, f, d, ref, got, f"{mesh} at {offset:g}")
+    both = got.hit & ref.hit
+    assert np.all(got.t[both] <= ref.t[both] * (1 + 1e-6)), "a packet reported a farther hit than float64's"
+
+
+def test_issue_bunny_moved_by_1e5_eight_rays_from_one_origin(restore_isa):
+    """The issue's case itself: the bunny translated by 1e5 on every axis (as float32 holds it,
+    coordinates 1/128 apart), eight rays per shared origin."""
+    v, f = mesh_arrays("bunny")
+    v = (v.astype(np.float64) + 1e5).astype(np.float32)
+    o, d = shared_origin_groups(v, 1000, seed=0)
+    bvh = bbh.BBH(v, f, builder="sah")
+    one_ray = bvh.trace(o, d, traversal="wide8", counters=True)
+    for name in supported_isas():
+        set_isa(name)
+        assert_bitwise(bvh.trace(o, d, traversal="wide8"), one_ray, name)
+    ref = bbh.brute_force(v, f, o, d, precision="float64")
+    both = one_ray.hit & ref.hit
+    assert both.mean() > 0.4
+    assert np.all(one_ray.t[both] <= ref.t[both] * (1 + 1e-6)), "a hit farther than float64's nearest"
+    assert (one_ray.hit != ref.hit).mean() < 0.01
