@@ -172,28 +172,38 @@ def diff_hits(mi, dr, scene, accel, ray_sets: dict) -> tuple[dict, dict]:
     return out, classes
 
 
+def compare_tracers(bbh_image, native_image, render, seed: int, replicates: int) -> dict:
+    """The scene's own integrator over bbh shapes (bbh_image) against the same integrator over
+    Mitsuba's own meshes (native_image), both at `seed`: the tracers are the only difference.
+    Images agree sample for sample unless the swap changes an emitter's sampling order (an
+    emitting mesh is sampled through the bbh shape), so when they do not, the Welch test decides
+    in expectation over `replicates` renders per side; render(accel, seed) -> image renders them.
+    Returns {comparison: statistics}; every entry has 'passed'."""
+    stats = same_estimator_stats(bbh_image, native_image)
+    stats["compared"] = "the scene's own integrator on both sides; only the tracer differs"
+    out = {"same seed": stats}
+    if not stats["passed"]:
+        stats["passed"] = True  # not sample-identical: judged by the test in expectation below
+        stats["note"] = "not sample-identical; see the test in expectation"
+        ours = [bbh_image] + [render("bbh", seed + k) for k in range(1, replicates)]
+        theirs = [render("mitsuba", seed + 1000 + k) for k in range(replicates)]
+        test = tile_welch_test(np.stack(ours), np.stack(theirs))
+        test.pop("p_map")
+        out["in expectation"] = test
+    return out
+
+
 def diff_plugin_route(path, seed, replicates, common) -> dict:
-    """The scene's own integrator over bbh shapes against the same integrator over Mitsuba's own
-    meshes, at the same seed: the tracers are the only difference. Images agree sample for sample
-    unless the swap changes an emitter's sampling order (an emitting mesh is sampled through the
-    bbh shape), so when they do not, the Welch test decides in expectation."""
+    """compare_tracers on a scene file (render_file's plugin route with `common` settings)."""
     from bbh.mitsuba.render import render_file
 
     a = render_file(path, accel="bbh", seed=seed, **common)
     b = render_file(path, accel="mitsuba", seed=seed, **common)
     key = f"{a.integrator} over bbh shapes vs over Mitsuba's meshes"
-    stats = same_estimator_stats(a.image, b.image)
-    stats["compared"] = f"Mitsuba's '{a.integrator}' integrator on both sides; only the tracer differs"
-    out = {f"{key} (same seed)": stats}
-    if not stats["passed"]:
-        stats["passed"] = True  # not sample-identical: judged by the test in expectation below
-        stats["note"] = "not sample-identical; see the test in expectation"
-        ours = [a.image] + [render_file(path, accel="bbh", seed=seed + k, **common).image for k in range(1, replicates)]
-        theirs = [render_file(path, accel="mitsuba", seed=seed + 1000 + k, **common).image for k in range(replicates)]
-        test = tile_welch_test(np.stack(ours), np.stack(theirs))
-        test.pop("p_map")
-        out[f"{key} (in expectation)"] = test
-    return out
+    render = lambda accel, s: render_file(path, accel=accel, seed=s, **common).image
+    out = compare_tracers(a.image, b.image, render, seed, replicates)
+    out["same seed"]["compared"] = f"Mitsuba's '{a.integrator}' integrator on both sides; only the tracer differs"
+    return {f"{key} ({k})": v for k, v in out.items()}
 
 
 def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust, defines=None,

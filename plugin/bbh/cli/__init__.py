@@ -11,7 +11,7 @@ from . import errors as _errors
 from .errors import DEBUG_ENV, debug_enabled
 
 # Subcommand modules, in the order --help lists them.
-SUBCOMMANDS = ["bench", "render", "diff", "report", "stability"]
+SUBCOMMANDS = ["bench", "render", "diff", "validate", "report", "stability"]
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -53,11 +53,12 @@ class RenderResult:
     integrator: str
     variant: str = ""
     timings: dict = field(default_factory=dict)
+    meshes_wrapped: int | None = None  # plugin route: meshes swapped for bbh shapes (None: integrator route)
 
     def to_dict(self) -> dict:
         return {"integrator": self.integrator, "variant": self.variant, "shape": list(self.image.shape),
                 "channels": self.channels, "seconds": self.seconds, "rays": self.rays, "parts": self.parts,
-                "timings": self.timings}
+                "timings": self.timings, "meshes_wrapped": self.meshes_wrapped}
 
 
 def _xml_defaults(root) -> dict:
@@ -121,16 +122,44 @@ def resolve_accel_settings(path: Path, defines: dict, **given) -> dict:
     return out
 
 
+def included_files(path: Path) -> list[Path]:
+    """The scene file and every file it <include>s, recursively (each resolved beside the file
+    that names it, else beside the scene, as Mitsuba's parser finds them; missing ones left out:
+    Mitsuba names them)."""
+    path = Path(path)
+    out, todo = [], [path]
+    while todo:
+        f = todo.pop(0)
+        if f in out or not f.is_file():
+            continue
+        out.append(f)
+        try:
+            root = ET.parse(f).getroot()
+        except ET.ParseError:
+            continue
+        for inc in root.iter("include"):
+            name = inc.get("filename", "")
+            for base in (f.parent, path.parent):
+                if (base / name).is_file():
+                    todo.append(base / name)
+                    break
+    return out
+
+
 def uses_define(path: Path, name: str) -> bool:
-    return re.search(r"\$" + re.escape(name) + r"\b", Path(path).read_text()) is not None
+    """Whether the scene, or a file it includes, reads $name."""
+    pattern = re.compile(r"\$" + re.escape(name) + r"\b")
+    return any(pattern.search(f.read_text(errors="replace")) for f in included_files(path))
 
 
 def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bbh_shapes=None,
-               for_integrators=True, keep_builtin=False):
+               for_integrators=True, keep_builtin=False, search_paths=()):
     """Loads an XML scene (Mitsuba's own errors pass through unchanged). res: film width (height
     keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
     Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
-    for_integrators: the scene is for the bbh_* integrators (which refuse instances and media)."""
+    for_integrators: the scene is for the bbh_* integrators (which refuse instances and media).
+    search_paths: more folders for Mitsuba's file resolver (after the scene's own folder), such as
+    the `common/` folder of Mitsuba's render-test scenes."""
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path} is a directory, not a scene file")
@@ -141,11 +170,12 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     for name in params:
         if not uses_define(path, name):
             raise ValueError(f"-D {name}: the scene uses no parameter ${name}")
-    _check_meshes_exist(path, params)
+    search_paths = [Path(f) for f in search_paths or ()]
+    _check_meshes_exist(path, params, search_paths)
     mi = use_variant(variant, batch=for_integrators)
     _add_search_paths(mi)
     scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes,
-                                     keep_builtin=keep_builtin)
+                                     keep_builtin=keep_builtin, search_paths=search_paths)
     if not scene.sensors():
         raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
     if for_integrators:
@@ -153,18 +183,21 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     return mi, scene, edits
 
 
-def _check_meshes_exist(path: Path, defines: dict) -> None:
-    """Names a missing mesh file before Mitsuba's loader does (with a hint where meshes come from)."""
+def _check_meshes_exist(path: Path, defines: dict, search_paths=()) -> None:
+    """Names a missing mesh file before Mitsuba's loader does (with a hint where meshes come from).
+    The scene's own <path> folders and search_paths are looked in too, as Mitsuba's resolver does."""
     try:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
         raise ValueError(f"{path}: XML error: {e}") from None
     values = {**_xml_defaults(root), **defines}
+    folders = [path.parent / _resolve(p.get("value", ""), values) for p in root.findall("path")]
+    folders += list(search_paths)
     for shape in root.iter("shape"):
         for s in shape.findall("string"):
             if s.get("name") == "filename":
                 rel = _resolve(s.get("value", ""), values)
-                f = find_scene_file(path, rel)
+                f = find_scene_file(path, rel, folders)
                 if f is None:
                     f = path.parent / rel
                     hint = ""
@@ -184,11 +217,12 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
                                          "(the file does not start with 'ply')")
 
 
-def find_scene_file(scene_path: Path, rel: str) -> Path | None:
-    """Where Mitsuba will find a file the scene names: beside the scene, else a meshes/... file in
-    the mesh folder and any other in the project scenes' folder; None if nowhere."""
+def find_scene_file(scene_path: Path, rel: str, folders=()) -> Path | None:
+    """Where Mitsuba will find a file the scene names: beside the scene, else in one of `folders`
+    (the scene's <path> entries, extra search paths), else a meshes/... file in the mesh folder and
+    any other in the project scenes' folder; None if nowhere."""
     rel_path = Path(rel)
-    candidates = [Path(scene_path).parent / rel_path]
+    candidates = [Path(scene_path).parent / rel_path] + [Path(f) / rel_path for f in folders]
     if not rel_path.is_absolute():
         if rel_path.parts[:1] == (MESH_PREFIX,):
             candidates.append(mesh_dir().joinpath(*rel_path.parts[1:]))
@@ -296,12 +330,13 @@ def choose_route(variant: str, own_type: str | None, integrator: str | None) -> 
 
 def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel=None,
                 traversal=None, builder=None, robust=None, seed=0, defines=None,
-                native_builtins=False) -> RenderResult:
+                native_builtins=False, search_paths=()) -> RenderResult:
     """Renders an XML scene; see the module doc for the two routes and how the integrator is
     chosen. accel, traversal, builder and robust left at None take the scene's own bbh_*
     integrator parameters (if its integrator is a bbh_ one), else the defaults (accel bbh, builder
     sah, traversal wide8, robust off). spp None: the scene's sampler's count. native_builtins: on
-    the plugin route, Mitsuba's built-in rectangles and cubes stay its own meshes."""
+    the plugin route, Mitsuba's built-in rectangles and cubes stay its own meshes. search_paths:
+    more folders for Mitsuba's file resolver (load_scene)."""
     from .preflight import check_seed, check_spp
 
     path = Path(path)
@@ -323,9 +358,9 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
     accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
     if choose_route(variant, own_type, integrator) == "plugin":
         return _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
-                                    builder, robust, seed, defines, native_builtins)
+                                    builder, robust, seed, defines, native_builtins, search_paths)
     return _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
-                                    builder, robust, seed, defines)
+                                    builder, robust, seed, defines, search_paths)
 
 
 def carried_params(name: str, own_params: dict) -> dict:
@@ -363,10 +398,10 @@ def _timed_render(mi, scene, integrator, seed, spp, name):
 
 
 def _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
-                         robust, seed, defines, native_builtins=False) -> RenderResult:
+                         robust, seed, defines, native_builtins=False, search_paths=()) -> RenderResult:
     shapes = {"builder": builder, "traversal": traversal, "robust": bool(robust)} if accel == "bbh" else None
     mi, scene, edits = load_scene(path, variant, defines, res, spp, bbh_shapes=shapes, for_integrators=False,
-                                  keep_builtin=native_builtins)
+                                  keep_builtin=native_builtins, search_paths=search_paths)
     if (integrator is None or integrator == own_type) and scene.integrator() is not None:
         integ = scene.integrator()
     elif integrator is None:
@@ -378,7 +413,8 @@ def _render_plugin_route(path, integrator, own_type, own_params, spp, res, varia
     channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
     parts = plugin_parts_report(scene, edits, name, accel, traversal, builder, robust)
     return RenderResult(image=image, channels=channels, seconds=seconds, rays=None, parts=parts, integrator=name,
-                        variant=variant, timings={"route": "plugin"})
+                        variant=variant, timings={"route": "plugin"},
+                        meshes_wrapped=edits.mesh_count if accel == "bbh" else 0)
 
 
 def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -> dict:
@@ -409,7 +445,7 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
 
 
 def _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
-                             robust, seed, defines) -> RenderResult:
+                             robust, seed, defines, search_paths=()) -> RenderResult:
     if integrator is None:
         if own_type in BBH_INTEGRATORS:
             name = own_type
@@ -426,7 +462,7 @@ def _render_integrator_route(path, integrator, own_type, own_params, spp, res, v
         params = carried_params(name, own_params)
     if name == "bbh_cost" and accel != "bbh":
         raise ValueError("bbh_cost counts the BBH's own box and triangle tests: it needs accel='bbh'")
-    mi, scene, _ = load_scene(path, variant, defines, res, spp)
+    mi, scene, _ = load_scene(path, variant, defines, res, spp, search_paths=search_paths)
     integ = make_integrator(mi, name, params, accel, traversal, builder, robust)
     image, seconds = _timed_render(mi, scene, integ, seed, spp, name)
     channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
@@ -469,12 +505,17 @@ def write_outputs(result: RenderResult, exr_path, png_path=None):
     return exr_path, png_path
 
 
+def tonemap_srgb(rgb: np.ndarray) -> np.ndarray:
+    """Linear RGB to display sRGB in [0, 1] (clipped; NaN black, inf white)."""
+    x = np.clip(np.nan_to_num(np.asarray(rgb, np.float64), nan=0.0, posinf=1.0), 0.0, None)
+    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
+    return np.clip(srgb, 0, 1)
+
+
 def write_png(rgb: np.ndarray, path) -> Path:
     import matplotlib.image as mpimg
 
-    x = np.clip(np.nan_to_num(rgb.astype(np.float64), nan=0.0, posinf=1.0), 0.0, None)
-    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    mpimg.imsave(str(path), np.clip(srgb, 0, 1))
+    mpimg.imsave(str(path), tonemap_srgb(rgb))
     return path

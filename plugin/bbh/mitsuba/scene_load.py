@@ -147,13 +147,27 @@ def _override_spp(mi, state, spp) -> int | None:
 
 
 def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=None, spp=None,
-                      bbh_shapes: dict | None = None, keep_builtin: bool = False):
+                      bbh_shapes: dict | None = None, keep_builtin: bool = False, search_paths=()):
     """Parses, edits and instantiates an XML scene. bbh_shapes: None keeps Mitsuba's meshes (and
     Mitsuba's mesh merging); a dict of bbh shape parameters wraps every mesh (but rectangles and
-    cubes with keep_builtin). Returns
-    (scene, SceneEdits)."""
+    cubes with keep_builtin). search_paths: folders put on the file resolver after the scene's.
+    Returns (scene, SceneEdits)."""
     path = Path(path)
     config = mi.parser.ParserConfig(variant)
+    # The resolver is set before parsing: <include>d files are looked up through it too.
+    previous = mi.file_resolver()
+    resolver = mi.FileResolver(previous)
+    resolver.prepend(str(path.resolve().parent))
+    for folder in search_paths:
+        resolver.append(str(Path(folder).resolve()))
+    mi.set_file_resolver(resolver)
+    try:
+        return _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, keep_builtin)
+    finally:
+        mi.set_file_resolver(previous)
+
+
+def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, keep_builtin):
     if bbh_shapes is not None:
         config.merge_meshes = False  # one bbh shape per mesh (or group), built below
     state = mi.parser.parse_file(config, str(path), **{k: str(v) for k, v in (defines or {}).items()})
@@ -164,13 +178,6 @@ def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=N
     if bbh_shapes is not None:
         wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin)
         edits.wrapped, edits.native_shapes = wrapped.wrapped, wrapped.native_shapes
-    # instantiate() does not add the scene's folder to the resolver as load_file does.
-    previous = mi.file_resolver()
-    resolver = mi.FileResolver(previous)
-    resolver.prepend(str(path.resolve().parent))
-    mi.set_file_resolver(resolver)
-    try:
-        scene = mi.parser.instantiate(config, state)
-    finally:
-        mi.set_file_resolver(previous)
+    # instantiate() does not add the scene's folder to the resolver as load_file does: the caller did.
+    scene = mi.parser.instantiate(config, state)
     return scene, edits
