@@ -26,6 +26,15 @@ mkdir -p scenes/meshes
 if [ -d ../shared/meshes ]; then
   cp -f ../shared/meshes/* scenes/meshes/
 fi
+# Mitsuba's render-test scenes with their references (bbh validate's corpus, third-party data,
+# not committed): copied from ../shared/mitsuba-test-scenes into data/ (git-ignored), writable.
+if [ -d ../shared/mitsuba-test-scenes ]; then
+  mkdir -p data
+  if [ -d data/mitsuba-test-scenes ]; then chmod -R u+w data/mitsuba-test-scenes && rm -rf data/mitsuba-test-scenes; fi
+  cp -R ../shared/mitsuba-test-scenes data/mitsuba-test-scenes
+  chmod -R u+w data/mitsuba-test-scenes
+fi
+[ -d data/mitsuba-test-scenes/tests/scenes ] || echo "warning: data/mitsuba-test-scenes is missing (Mitsuba's render-test scenes: see data/README.md)" >&2
 for m in bunny.ply suzanne.obj; do
   [ -f "scenes/meshes/$m" ] || echo "warning: scenes/meshes/$m is missing (see scenes/meshes/README.md)" >&2
 done
