@@ -397,7 +397,7 @@ def test_a_failing_section_makes_bbh_report_exit_nonzero(tmp_path, monkeypatch, 
     (written into the report) and `bbh report` exits 1 with the error; the other sections stay."""
     import bbh.mitsuba.render
     from bbh.cli import main
-    from bbh.comparisons.report.sections import stability
+    from bbh.comparisons.stability import runner
 
     def broken_suite(*args, **kwargs):
         raise RuntimeError("forced stability failure")
@@ -405,7 +405,7 @@ def test_a_failing_section_makes_bbh_report_exit_nonzero(tmp_path, monkeypatch, 
     def broken_render(*args, **kwargs):
         raise RuntimeError("forced render failure")
 
-    monkeypatch.setattr(stability, "run", broken_suite)
+    monkeypatch.setattr(runner, "run_suite", broken_suite)  # what each stability piece runs
     monkeypatch.setattr(bbh.mitsuba.render, "render_file", broken_render)
     out = tmp_path / "rep"
     code = main(["report", "--quick", "--sections", "cost,stability", "--out", str(out), "--no-progress"])
@@ -417,4 +417,4 @@ def test_a_failing_section_makes_bbh_report_exit_nonzero(tmp_path, monkeypatch, 
     assert status == {"cost": "failed", "stability": "failed"}
     assert {f["section"] for f in results["failed"]} == {"cost", "stability"}
     assert not results["unavailable"]
-    assert "failed: RuntimeError: forced stability failure" in (out / "README.md").read_text()
+    assert "RuntimeError: forced stability failure" in (out / "README.md").read_text()

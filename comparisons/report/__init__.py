@@ -20,6 +20,7 @@ from . import machine
 from . import model as m
 from .context import FIGURE_DIR, Context
 from .model import jsonable
+from .pieces import Failed
 from .render import render_html, render_markdown
 from .sections import SECTION_IDS, SECTIONS
 from .settings import FULL, QUICK
@@ -30,11 +31,19 @@ REPORT_MARKER = ".bbh-report"
 
 
 def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: int = 0, progress: bool = True,
-                 argv: list[str] | None = None, force: bool = False) -> dict:
+                 argv: list[str] | None = None, force: bool = False, scheduler: str | None = None,
+                 workers: int | None = None, ship_data: bool = False, fresh: bool = False) -> dict:
     """Runs the chosen sections (all by default) and writes the report into `out`; returns results.
     `out` must be new, empty, or a folder an earlier build_report marked as its own (the
-    REPORT_MARKER file listing what it wrote); force=True writes into any folder."""
+    REPORT_MARKER file listing what it wrote); force=True writes into any folder.
+
+    Each section's independent pieces (pieces.py) are tasks of bbh.comparisons.engine: in this
+    process by default, on a LocalCluster of `workers` processes, or on the Dask cluster at
+    `scheduler`; finished pieces are cached in out/cache by their inputs (`fresh` ignores it)."""
     from bbh.outdir import claim_output_dir, mark_output_dir, remove_stale
+
+    from ..engine.cache import TaskCache
+    from ..engine.runner import run_tasks
 
     chosen = list(sections) if sections is not None else list(SECTION_IDS)
     if not chosen:
@@ -57,18 +66,31 @@ def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: i
                   gpu_json=gpu_json)
     meta = machine.header(argv)
     meta["mode"] = mode
-    from tqdm import tqdm
-
-    done = []
     mods = [s for s in SECTIONS if s.ID in chosen]
-    with tqdm(total=len(mods), desc="report", unit="section", disable=not progress) as bar:
-        for mod in mods:
-            bar.set_postfix_str(mod.ID)
-            try:
-                done.append(mod.run(ctx))
-            except Exception as e:  # noqa: BLE001 - reported in the report and by the exit status
-                done.append(m.section(mod.ID, mod.TITLE, [m.error(f"{type(e).__name__}: {e}")]))
-            bar.update(1)
+    planned, broken = {}, {}
+    for mod in mods:
+        try:
+            planned[mod.ID] = mod.pieces(ctx)
+        except Exception as e:  # noqa: BLE001 - reported in the report and by the exit status
+            broken[mod.ID] = f"{type(e).__name__}: {e}"
+    tasks, owners = piece_tasks(mods, planned, mode, ship_data)
+    results: dict = {mid: {} for mid in planned}
+    cache = TaskCache(out)
+    stats = run_tasks(tasks, lambda i, r, cached: results[owners[i][0]].__setitem__(owners[i][1], r),
+                      lambda t, why: Failed(why), scheduler=scheduler, workers=workers, cache=cache, fresh=fresh,
+                      progress=progress, desc="report")
+    for mid, name in owners:  # Ctrl-C: what did not finish is written as failed (a valid partial report)
+        results[mid].setdefault(name, Failed("not run: the report was interrupted"))
+    done = []
+    for mod in mods:
+        if mod.ID in broken:
+            done.append(m.section(mod.ID, mod.TITLE, [m.error(broken[mod.ID])]))
+            continue
+        try:
+            done.append(mod.assemble(ctx, results[mod.ID]))
+        except Exception as e:  # noqa: BLE001 - reported in the report and by the exit status
+            done.append(m.section(mod.ID, mod.TITLE, [m.error(f"{type(e).__name__}: {e}")]))
+    meta["engine"] = dict(stats.to_dict(), ship_data=ship_data)
     results = jsonable({
         "meta": meta, "sizes": ctx.sizes.to_dict(), "seed": ctx.seed,
         "summary": summary_table(done), "sections": done,
@@ -82,5 +104,24 @@ def build_report(out, quick: bool = False, sections=None, gpu_json=None, seed: i
     written = ["results.json", "index.html", "README.md"] + [
         f"{FIGURE_DIR}/{p.name}" for p in (out / FIGURE_DIR).glob("*.png")
         if any(b.get("file", "").endswith(p.name) for sec in done for b in sec["blocks"] if b["type"] == "figure")]
-    mark_output_dir(out, REPORT_MARKER, "bbh report", written)
+    mark_output_dir(out, REPORT_MARKER, "bbh report", written + cache.files())
     return results
+
+
+def piece_tasks(mods, planned: dict, mode: str, ship_data: bool):
+    """The engine's tasks for the sections' pieces, and (section id, piece name) of each. A piece's
+    cache key: its section, name and arguments, its input files' content, the mode and the code."""
+    from ..engine.cache import task_key
+    from ..engine.files import code_fingerprint, content_hash
+    from ..engine.runner import Task
+    from .pieces import call_piece, piece_bundle
+
+    tasks, owners = [], []
+    for mod in mods:
+        for p in planned.get(mod.ID, []):
+            key = task_key({"section": mod.ID, "piece": p.name, "kwargs": p.kwargs, "mode": mode,
+                            "files": content_hash(p.files) if p.files else None, "code": code_fingerprint()})
+            tasks.append(Task(key, f"{mod.ID}:{p.name}", call_piece,
+                              (p.fn, p.kwargs, piece_bundle(p) if ship_data else None)))
+            owners.append((mod.ID, p.name))
+    return tasks, owners

@@ -46,6 +46,12 @@ class Context:
         fig.savefig(path, dpi=FIGURE_DPI, facecolor="white")
         return f"{FIGURE_DIR}/{path.name}"
 
+    def write_figure(self, png: bytes, name: str) -> str:
+        """Writes figures/<name>.png from PNG bytes; returns the path relative to the report folder."""
+        path = self.figure_dir / f"{name}.png"
+        path.write_bytes(png)
+        return f"{FIGURE_DIR}/{path.name}"
+
     def copy_figure(self, src, name: str) -> str:
         path = self.figure_dir / f"{name}.png"
         shutil.copyfile(src, path)

@@ -79,8 +79,10 @@ def run_suite(rays_per_case: int = DEFAULT_RAYS, cases=None, progress: bool = Tr
             raise ValueError(f"unknown tracer '{t}' (expected one of {', '.join(ALL_TRACERS)})")
     if rays_per_case < 1:
         raise ValueError(f"rays_per_case must be at least 1, got {rays_per_case}")
-    built = {n: CASES[n].build(rays_per_case, np.random.default_rng([seed, i]))
-             for i, n in enumerate(names)}
+    # Each case's rays are seeded by its place in CASES, so they do not depend on which other
+    # cases run with it (the report runs one case per task).
+    order = list(CASES)
+    built = {n: CASES[n].build(rays_per_case, np.random.default_rng([seed, order.index(n)])) for n in names}
     total = sum(len(p) for p in built.values()) * (len(tracers) + 1)
     out = {"suite": "bbh stability", "rays_per_case": rays_per_case, "seed": seed, "tracers": tracers,
            "environment": _environment(tracers), "cases": []}
@@ -105,8 +107,23 @@ def run_suite(rays_per_case: int = DEFAULT_RAYS, cases=None, progress: bool = Tr
             summary = {t: _summarise(case, rows) for t, rows in per_tracer.items()}
             out["cases"].append({"name": name, "title": case.title, "criterion": case.criterion,
                                  "seconds": time.perf_counter() - start, "parts": parts_out, "tracers": summary})
-    out["summary"] = {t: {"passed": sum(bool(c["tracers"][t]["pass"]) for c in out["cases"]),
-                          "cases": len(out["cases"])} for t in tracers}
+    out["summary"] = suite_summary(out["cases"], tracers)
+    return out
+
+
+def suite_summary(cases: list, tracers: list) -> dict:
+    """Per tracer: how many of the cases passed."""
+    return {t: {"passed": sum(bool(c["tracers"][t]["pass"]) for c in cases), "cases": len(cases)} for t in tracers}
+
+
+def merge_results(parts: list) -> dict:
+    """One suite result from results of disjoint sets of cases (run_suite calls), in CASES order."""
+    if not parts:
+        raise ValueError("no stability results to merge")
+    out = {k: v for k, v in parts[0].items() if k not in ("cases", "summary")}
+    order = list(CASES)
+    out["cases"] = sorted((c for p in parts for c in p["cases"]), key=lambda c: order.index(c["name"]))
+    out["summary"] = suite_summary(out["cases"], out["tracers"])
     return out
 
 

@@ -2,15 +2,12 @@
 names (meshes, textures, volumes), found as Mitsuba's resolver finds them (beside the file that
 names it, beside the scene, in the scene's <path> folders, in the extra search folders), and its
 render-test references. They key the cache (a changed mesh or reference redoes the scene) and
-make the bundle that `--ship-data` sends to workers that do not see the same files.
+make the bundle (bbh.comparisons.engine.files) that `--ship-data` sends to workers that do not
+see the same files.
 """
 from __future__ import annotations
 
-import hashlib
-import io
-import os
 import re
-import tarfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -54,37 +51,14 @@ def scene_dependencies(scene, defines=None, search_paths=(), extra=()) -> list[P
     return files + sorted(found, key=lambda p: str(p))
 
 
-def content_hash(files) -> str:
-    """SHA-256 over the files' names (relative to the first one's folder) and bytes."""
-    files = [Path(f) for f in files]
-    h = hashlib.sha256()
-    base = files[0].parent if files else Path(".")
-    for f in files:
-        h.update(os.path.relpath(f, base).encode() + b"\0")
-        with open(f, "rb") as fh:
-            for chunk in iter(lambda: fh.read(1 << 20), b""):
-                h.update(chunk)
-        h.update(b"\0")
-    return h.hexdigest()
-
-
-def bundle(files, scene, search_paths=()) -> dict:
-    """A gzipped tar of the files with their relative layout kept (paths relative to the folder
-    that holds them all), and where the scene and the search folders sit inside it."""
-    files = [Path(f).resolve() for f in files]
-    places = [Path(scene).resolve(), *[Path(p).resolve() for p in search_paths]]
-    base = Path(os.path.commonpath([str(f.parent) for f in files] + [str(p) for p in places]))
-    buf = io.BytesIO()
-    with tarfile.open(fileobj=buf, mode="w:gz") as tar:
-        for f in files:
-            tar.add(str(f), arcname=f.relative_to(base).as_posix(), recursive=False)
-    return {"tar": buf.getvalue(), "scene": places[0].relative_to(base).as_posix(),
-            "search_paths": [p.relative_to(base).as_posix() for p in places[1:]]}
-
-
-def unpack(data: dict, folder) -> tuple[Path, list[Path]]:
-    """Extracts a bundle into `folder`; returns the scene's path there and the search folders."""
-    folder = Path(folder)
-    with tarfile.open(fileobj=io.BytesIO(data["tar"]), mode="r:gz") as tar:
-        tar.extractall(folder, filter="data")
-    return folder / data["scene"], [folder / p for p in data["search_paths"]]
+def path_folders(scene) -> list[Path]:
+    """The existing folders the scene's <path> elements name (Mitsuba refuses a missing one)."""
+    scene = Path(scene)
+    try:
+        root = ET.parse(scene).getroot()
+    except ET.ParseError:
+        return []
+    values = _values(root, {})
+    out = [scene.parent / _VAR.sub(lambda m: values.get(m.group(1), m.group(0)), p.get("value", ""))
+           for p in root.iter("path")]
+    return [f for f in out if f.is_dir()]

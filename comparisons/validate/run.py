@@ -7,14 +7,14 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 from ..engine.cache import TaskCache, task_key
 from ..engine.runner import Task, run_tasks
 from . import outputs
 from .corpus import find_scenes
-from .deps import bundle, content_hash, scene_dependencies, unpack
+from ..engine.files import bundle, code_fingerprint, content_hash, unpack
+from .deps import path_folders, scene_dependencies
 from .scene_check import ERROR, Settings, check_scene, common_folder, plan_rows, worse
 from ..render_tests import render_test_case
 
@@ -33,11 +33,13 @@ def run_job(job: Job) -> dict:
     """The task: one row. With a bundle the scene's files are unpacked into a scratch folder."""
     settings = Settings(**job.settings)
     if job.data is None:
-        return check_scene(job.scene, job.name, job.integrator, settings, search_paths=job.search_paths)
+        row = check_scene(job.scene, job.name, job.integrator, settings, search_paths=job.search_paths)
+        row["inputs"] = "path"
+        return row
     with tempfile.TemporaryDirectory(prefix="bbh-validate-") as tmp:
-        scene, search = unpack(job.data, tmp)
+        scene, *search = unpack(job.data, tmp)[:1 + len(job.search_paths)]
         row = check_scene(scene, job.name, job.integrator, settings, search_paths=search)
-    row["file"] = job.scene
+    row["file"], row["inputs"] = job.scene, "shipped"  # rendered from the bundle's copy
     return row
 
 
@@ -47,13 +49,6 @@ def failed_row(job: Job, reason: str) -> dict:
     return {"scene": job.name, "file": job.scene, "integrator": job.integrator, "host": None, "layout": None,
             "meshes_wrapped": None, "spp": None, "pixels": None, "ratio": None, "native": dict(side),
             "bbh": dict(side), "worse": worse(ERROR, ERROR), "images": {}}
-
-
-def package_version() -> str:
-    try:
-        return metadata.version("mitsuba-bbh")
-    except metadata.PackageNotFoundError:
-        return "unknown"
 
 
 def plan(paths, settings: Settings, integrators: str = "own", ship_data: bool = False):
@@ -69,10 +64,10 @@ def plan(paths, settings: Settings, integrators: str = "own", ship_data: bool = 
         digest = content_hash(deps)
         for integ in plan_rows(scene, settings.variant, integrators):
             job = Job(str(scene), name, integ, settings.to_dict(), search,
-                      bundle(deps, scene, search) if ship_data else None)
+                      bundle(deps, [scene, *search, *path_folders(scene)]) if ship_data else None)
             jobs.append(job)
             keys.append(task_key({"files": digest, "name": name, "integrator": integ, "settings": settings.to_dict(),
-                                  "package": package_version()}))
+                                  "code": code_fingerprint()}))
     return jobs, keys, corpus
 
 
@@ -108,6 +103,6 @@ def validate(paths, out, settings: Settings, *, integrators: str = "own", meta: 
                       workers=workers, cache=cache, fresh=fresh, progress=progress, desc="validate", log=log)
     data = snapshot(not stats.interrupted and all(r is not None for r in rows), stats)
     written.update(outputs.write_all(out, data))
-    written.update(f"{cache.folder.name}/{p.name}" for p in cache.folder.glob("*.json"))
+    written.update(cache.files())
     mark_output_dir(out, outputs.MARKER, "bbh validate", sorted(written))
     return data

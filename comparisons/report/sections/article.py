@@ -2,6 +2,8 @@
 for every builder and traversal of the project, with the article's figures and the ratio."""
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .. import model as m
@@ -22,15 +24,39 @@ def _label(t: str) -> str:
     return TRAVERSAL_LABELS.get(t, t)
 
 
-def run(ctx) -> dict:
+def pieces(ctx) -> list:
+    """One piece per mesh: every builder and traversal on it."""
     import bbh
-    from bbh.bench import ARTICLE_BOX_TESTS, ARTICLE_TRIANGLE_TESTS, ARTICLE_TRAVERSALS, article_table
+    from bbh.bench import article_table
     from bbh.meshes import ARTICLE_MESHES
 
+    from ..pieces import Piece, mesh_files
+
+    return [Piece(mesh, article_table, {"rays": ctx.sizes.article_rays, "builders": list(bbh.BUILDERS),
+                                        "traversals": _traversals(), "meshes": [mesh], "seed": ctx.ray_seed},
+                  files=mesh_files(mesh), uses_mesh_dir=True) for mesh in ARTICLE_MESHES]
+
+
+def run(ctx) -> dict:
+    from ..pieces import run_section
+
+    return run_section(sys.modules[__name__], ctx)
+
+
+def assemble(ctx, piece_results) -> dict:
+    import bbh
+    from bbh.bench import ARTICLE_BOX_TESTS, ARTICLE_TRIANGLE_TESTS, ARTICLE_TRAVERSALS
+    from bbh.meshes import ARTICLE_MESHES
+
+    from ..pieces import failures, hosts, ok
+
+    failed = failures(piece_results)
+    if failed:  # the tables need every mesh
+        return m.section(ID, TITLE, [m.error(f"article tables on {k}: {v}") for k, v in failed.items()])
+    done = ok(piece_results)
     builders, traversals = list(bbh.BUILDERS), _traversals()
     rays = ctx.sizes.article_rays
-    with ctx.bar(len(ARTICLE_MESHES) * len(builders) * len(traversals), "article tables") as bar:
-        results = article_table(rays, builders, traversals, seed=ctx.ray_seed, progress=bar)
+    results = [r for mesh in ARTICLE_MESHES for r in done[mesh]]
     cells = {(r.mesh, r.builder, r.traversal): r for r in results}
 
     blocks = [m.text(f"{rays:,} rays of the article's scheme per cell (two uniform sphere samples per ray, "
@@ -70,7 +96,7 @@ def run(ctx) -> dict:
                            "Tests per ray, ours (bars) against the article (black marks), per builder."))
     data = {"rays_per_cell": rays, "builders": builders, "traversals": traversals,
             "article": {"triangle_tests": ARTICLE_TRIANGLE_TESTS, "box_tests": ARTICLE_BOX_TESTS},
-            "results": [r.to_dict() for r in results]}
+            "results": [r.to_dict() for r in results], "hosts": hosts(piece_results)}
     return m.section(ID, TITLE, blocks, data)
 
 

@@ -3,6 +3,8 @@ the pixel's camera rays) for each traversal, on the bunny and on the Cornell box
 colour scale per scene and quantity so the traversals compare at a glance."""
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from bbh.names import SCENE_BUILDER
@@ -31,9 +33,43 @@ def channel(result, name: str) -> np.ndarray:
     return np.asarray(result.image, dtype=np.float64)[..., names.index(name)]
 
 
-def run(ctx) -> dict:
-    import bbh
+def cost_images(scene: str, traversals: list, spp: int, res: int, seed: int) -> dict:
+    """traversal -> channel -> (H, W) per-pixel tests of one scene (one piece)."""
     from bbh.mitsuba.render import render_file
+
+    images = {}
+    for t in traversals:
+        r = render_file(scene, integrator="bbh_cost", spp=spp, res=res, traversal=t, seed=seed)
+        images[t] = {c: channel(r, c) for c in CHANNELS}
+    return images
+
+
+def pieces(ctx) -> list:
+    import bbh
+
+    from ..pieces import Piece, scene_files
+
+    out = []
+    for kind in ("bunny", "cornell"):
+        path = find_scene(kind)
+        if path is not None:
+            out.append(Piece(kind, cost_images, {"scene": str(path), "traversals": list(bbh.TRAVERSALS),
+                                                 "spp": ctx.sizes.cost_spp, "res": ctx.sizes.cost_res,
+                                                 "seed": ctx.seed},
+                             files=scene_files(path), path_kwargs=("scene",), uses_mesh_dir=True))
+    return out
+
+
+def run(ctx) -> dict:
+    from ..pieces import run_section
+
+    return run_section(sys.modules[__name__], ctx)
+
+
+def assemble(ctx, piece_results) -> dict:
+    import bbh
+
+    from ..pieces import Failed
 
     scenes = {"bunny": find_scene("bunny"), "cornell": find_scene("cornell")}
     blocks = [m.text(f"`bbh_cost` at {ctx.sizes.cost_res}x{ctx.sizes.cost_res} px, {ctx.sizes.cost_spp} spp, "
@@ -44,28 +80,26 @@ def run(ctx) -> dict:
     for kind, path in scenes.items():
         if path is None:
             blocks.append(m.unavailable(f"no {'Cornell box' if kind == 'cornell' else 'bunny'} scene in scenes/"))
-    present = [p for p in scenes.values() if p is not None]
     traversals = list(bbh.TRAVERSALS)
     rows, data = [], []
-    with ctx.bar(len(present) * len(traversals), "cost heatmaps") as bar:
-        for path in present:
-            images = {}
-            try:
-                for t in traversals:
-                    r = render_file(str(path), integrator="bbh_cost", spp=ctx.sizes.cost_spp, res=ctx.sizes.cost_res,
-                                    traversal=t, seed=ctx.seed)
-                    images[t] = {c: channel(r, c) for c in CHANNELS}
-                    bar.update(1)
-            except Exception as e:  # noqa: BLE001 - a failure: shown, the rest of the report kept, exit non-zero
-                blocks.append(m.error(f"cost heatmaps of {path.name}: rendering failed ({type(e).__name__}: {e})"))
-                continue
-            for t in traversals:
-                stats = [path.stem, t] + [f(images[t][c]) for c in CHANNELS for f in (np.mean, np.max)]
-                rows.append(stats)
-                data.append(dict(zip(["scene", "traversal", "box_mean", "box_max", "tri_mean", "tri_max"], stats)))
-            blocks.append(m.figure(_plot(ctx, path.stem, images, traversals),
-                                   f"Cost heatmaps of {path.name}: rows box tests and triangle tests, one column "
-                                   "per traversal, shared colour scale per row."))
+    for kind, path in scenes.items():
+        if path is None:
+            continue
+        got = piece_results.get(kind)
+        if got is None or isinstance(got, Failed):
+            # a failure: shown, the rest of the report kept, exit non-zero
+            blocks.append(m.error(f"cost heatmaps of {path.name}: rendering failed "
+                                  f"({got.reason if got is not None else 'not run'})"))
+            continue
+        images = got["result"]
+        for t in traversals:
+            stats = [path.stem, t] + [f(images[t][c]) for c in CHANNELS for f in (np.mean, np.max)]
+            rows.append(stats)
+            data.append(dict(zip(["scene", "traversal", "box_mean", "box_max", "tri_mean", "tri_max"], stats),
+                             host=got["host"]))
+        blocks.append(m.figure(_plot(ctx, path.stem, images, traversals),
+                               f"Cost heatmaps of {path.name}: rows box tests and triangle tests, one column "
+                               "per traversal, shared colour scale per row."))
     if rows:
         blocks.append(m.table("cost", "Tests per camera ray over the image",
                               [m.column("scene"), m.column("traversal"), m.column("box mean", ".2f"),

@@ -2,6 +2,7 @@
 a pass/fail summary, every figure it measured, and its diff heatmaps."""
 from __future__ import annotations
 
+import sys
 import tempfile
 from pathlib import Path
 
@@ -26,8 +27,33 @@ def flatten(obj, prefix: str = "") -> list[tuple[str, object]]:
     return out
 
 
-def run(ctx) -> dict:
+def diff_piece(scene: str, res: int, spp: int, seed: int) -> dict:
+    """`diff_scene` on one scene (one piece): its summary and its heatmaps as PNG bytes (the
+    figures travel back to the machine that writes the report)."""
     from ...scene_diff import diff_scene
+
+    with tempfile.TemporaryDirectory(prefix="bbh-report-diff-") as tmp:
+        r = diff_scene(scene, Path(tmp) / Path(scene).stem, res=res, spp=spp, seed=seed)
+        figures = {Path(f).stem: Path(f).read_bytes() for f in r.get("figures", [])}
+    return {"result": r, "figures": figures}
+
+
+def pieces(ctx) -> list:
+    from ..pieces import Piece, scene_files
+
+    return [Piece(path.name, diff_piece, {"scene": str(path), "res": ctx.sizes.diff_res, "spp": ctx.sizes.diff_spp,
+                                          "seed": ctx.seed},
+                  files=scene_files(path), path_kwargs=("scene",), uses_mesh_dir=True) for path in project_scenes()]
+
+
+def run(ctx) -> dict:
+    from ..pieces import run_section
+
+    return run_section(sys.modules[__name__], ctx)
+
+
+def assemble(ctx, piece_results) -> dict:
+    from ..pieces import Failed
 
     scenes = project_scenes()
     if not scenes:
@@ -38,27 +64,22 @@ def run(ctx) -> dict:
                      "and bbh_path against Mitsuba's path. All figures it reports are listed below."),
               m.command(f"bbh diff scenes/SCENE.xml --json  (here at --res {res} --spp {spp})")]
     summary, entries, figures, data = [], [], [], []
-    # diff_scene writes its heatmaps into a scratch folder; the report keeps copies under figures/.
-    with ctx.bar(len(scenes), "scene diffs") as bar, tempfile.TemporaryDirectory(prefix="bbh-report-diff-") as tmp:
-        for path in scenes:
-            try:
-                r = diff_scene(str(path), Path(tmp) / path.stem, res=res, spp=spp, seed=ctx.seed)
-            except Exception as e:  # noqa: BLE001 - one scene failing must not hide the others (exit non-zero)
-                blocks.append(m.error(f"diff of {path.name}: {type(e).__name__}: {e}"))
-                bar.update(1)
-                continue
-            summary.append([path.name, bool(r.get("passed"))])
-            for group in ("hits", "images"):
-                for name, entry in (r.get(group) or {}).items():
-                    entries.append((group, path.name, name, flatten(entry)))
-            copied = []
-            for fig in r.get("figures", []):
-                name = Path(fig).stem
-                unique = name if name.startswith(path.stem) else f"{path.stem}_{name}"
-                copied.append(ctx.copy_figure(fig, f"diff_{unique}"))
-                figures.append(m.figure(copied[-1], f"{path.name}: {name.replace('_', ' ')}"))
-            data.append({"scene": path.name, "result": dict(r, figures=copied)})
-            bar.update(1)
+    for path in scenes:
+        got = piece_results.get(path.name)
+        if got is None or isinstance(got, Failed):  # one scene failing must not hide the others (exit non-zero)
+            blocks.append(m.error(f"diff of {path.name}: {got.reason if got is not None else 'not run'}"))
+            continue
+        r, pngs = got["result"]["result"], got["result"]["figures"]
+        summary.append([path.name, bool(r.get("passed"))])
+        for group in ("hits", "images"):
+            for name, entry in (r.get(group) or {}).items():
+                entries.append((group, path.name, name, flatten(entry)))
+        copied = []
+        for name, png in pngs.items():
+            unique = name if name.startswith(path.stem) else f"{path.stem}_{name}"
+            copied.append(ctx.write_figure(png, f"diff_{unique}"))
+            figures.append(m.figure(copied[-1], f"{path.name}: {name.replace('_', ' ')}"))
+        data.append({"scene": path.name, "result": dict(r, figures=copied), "host": got["host"]})
     if summary:
         blocks.append(m.table("diffs-summary", "Diff verdicts", [m.column("scene"), m.column("passed")], summary))
     blocks += _entry_tables(entries)

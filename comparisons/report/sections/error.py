@@ -3,6 +3,8 @@ variant, measured against the float64 reference on the same rays; (b) image erro
 wall-clock time over an spp sweep, for bbh_path (accel=bbh, accel=mitsuba) and Mitsuba's path."""
 from __future__ import annotations
 
+import sys
+
 import numpy as np
 
 from .. import model as m
@@ -12,24 +14,56 @@ ID, TITLE = "error", "3. Error against run time"
 ZERO_FLOOR = 0.5   # a zero error is drawn at half of one ray in the rate (log axes cannot show 0)
 
 
+def pieces(ctx) -> list:
+    """One piece per mesh (hit accuracy) and one per scene (image error curves)."""
+    from ...accuracy import accuracy
+    from ...convergence import convergence
+    from ..pieces import Piece, mesh_files, scene_files
+
+    sizes = ctx.sizes
+    out = [Piece(f"accuracy:{mesh}", accuracy, {"mesh": mesh, "rays": n, "timing_rays": sizes.accuracy_timing_rays,
+                                                "repeats": sizes.throughput_repeats, "seed": ctx.ray_seed},
+                 files=mesh_files(mesh), uses_mesh_dir=True) for mesh, n in sizes.accuracy_rays.items()]
+    for kind in ("cornell", "bunny"):
+        path = find_scene(kind)
+        if path is not None:
+            out.append(Piece(f"convergence:{kind}", convergence,
+                             {"scene_path": str(path), "spps": list(sizes.convergence_spps),
+                              "res": sizes.convergence_res, "ref_spp": sizes.convergence_ref_spp, "seed": ctx.seed},
+                             files=scene_files(path), path_kwargs=("scene_path",), uses_mesh_dir=True))
+    return out
+
+
 def run(ctx) -> dict:
+    from ..pieces import run_section
+
+    return run_section(sys.modules[__name__], ctx)
+
+
+def assemble(ctx, piece_results) -> dict:
     blocks, data = [m.subheading("3a. Hit accuracy against throughput")], {}
-    acc_blocks, data["accuracy"] = _accuracy(ctx)
+    acc_blocks, data["accuracy"] = _accuracy(ctx, piece_results)
     blocks += acc_blocks
     blocks.append(m.subheading("3b. Image error against wall-clock time"))
-    conv_blocks, data["convergence"] = _convergence(ctx)
+    conv_blocks, data["convergence"] = _convergence(ctx, piece_results)
     blocks += conv_blocks
+    from ..pieces import hosts
+
+    data["hosts"] = hosts(piece_results)
     return m.section(ID, TITLE, blocks, data)
 
 
-def _accuracy(ctx):
-    from ...accuracy import WRONG_SURFACE_REL_T, accuracy, variant_count
+def _accuracy(ctx, piece_results):
+    from ...accuracy import WRONG_SURFACE_REL_T
+    from ..pieces import failures, ok
 
-    rows = []
     sizes = ctx.sizes
-    with ctx.bar(len(sizes.accuracy_rays) * variant_count(), "hit accuracy") as bar:
-        for mesh, n in sizes.accuracy_rays.items():
-            rows += accuracy(mesh, n, sizes.accuracy_timing_rays, sizes.throughput_repeats, ctx.ray_seed, progress=bar)
+    done = ok(piece_results)
+    rows = [r for mesh in sizes.accuracy_rays if f"accuracy:{mesh}" in done for r in done[f"accuracy:{mesh}"]]
+    errors = [m.error(f"hit accuracy on {k.split(':', 1)[1]}: {v}") for k, v in failures(piece_results).items()
+              if k.startswith("accuracy:")]
+    if not rows:
+        return errors, []
     blocks = [
         m.text("Each variant traces the same rays; its hits are compared with the float64 brute-force reference "
                "(watertight, double precision). Ray sets: 'article' = the article's sphere rays, 'edge' = rays "
@@ -53,7 +87,7 @@ def _accuracy(ctx):
                  "Hit mismatch rate against the float64 reference (false misses + false hits + wrong surface, "
                  "per ray) against throughput; hollow markers at the bottom edge are zero."),
     ]
-    return blocks, [r.to_dict() for r in rows]
+    return errors + blocks, [r.to_dict() for r in rows]
 
 
 def _plot_accuracy(ctx, rows) -> str:
@@ -89,8 +123,9 @@ def _plot_accuracy(ctx, rows) -> str:
     return ctx.save_figure(fig, "accuracy_vs_throughput")
 
 
-def _convergence(ctx):
-    from ...convergence import RENDERERS, REL_MSE_EPS, convergence, render_count
+def _convergence(ctx, piece_results):
+    from ...convergence import RENDERERS, REL_MSE_EPS
+    from ..pieces import Failed
 
     sizes = ctx.sizes
     scenes = {kind: find_scene(kind) for kind in ("cornell", "bunny")}
@@ -111,24 +146,23 @@ def _convergence(ctx):
         "warm-up render per renderer (kernel compilation not counted). "
         "Curves flatten at the reference's own noise."))
     blocks.insert(1, m.command("bbh report --sections error" + (" --quick" if ctx.mode == "quick" else "")))
-    with ctx.bar(len(present) * render_count(spps), "image error") as bar:
-        for kind, path in present.items():
-            try:
-                res = convergence(path, spps, sizes.convergence_res, sizes.convergence_ref_spp, ctx.seed,
-                                  progress=bar)
-            except Exception as e:  # noqa: BLE001 - a failure: shown, the rest of the report kept, exit non-zero
-                blocks.append(m.error(f"image error curves on {path.name}: rendering failed "
-                                      f"({type(e).__name__}: {e})"))
-                continue
-            results.append(res)
-            blocks.append(m.table(
-                f"convergence-{res['scene']}", f"Image error against time: {path.name}",
-                [m.column("renderer"), m.column("spp", "d"), m.column("seconds", ".3f"),
-                 m.column("of which BBH build", ".3f"), m.column("RMSE", ".4e"), m.column("relMSE", ".4e")],
-                [[p["renderer"], p["spp"], p["seconds"], p["build_seconds"], p["rmse"], p["rel_mse"]]
-                 for p in res["points"]]))
-            blocks.append(m.figure(_plot_convergence(ctx, res, list(RENDERERS)),
-                                   f"RMSE and relMSE against wall-clock seconds, log-log: {path.name}."))
+    for kind, path in present.items():
+        got = piece_results.get(f"convergence:{kind}")
+        if got is None or isinstance(got, Failed):
+            # a failure: shown, the rest of the report kept, exit non-zero
+            blocks.append(m.error(f"image error curves on {path.name}: rendering failed "
+                                  f"({got.reason if got is not None else 'not run'})"))
+            continue
+        res = got["result"]
+        results.append(res)
+        blocks.append(m.table(
+            f"convergence-{res['scene']}", f"Image error against time: {path.name}",
+            [m.column("renderer"), m.column("spp", "d"), m.column("seconds", ".3f"),
+             m.column("of which BBH build", ".3f"), m.column("RMSE", ".4e"), m.column("relMSE", ".4e")],
+            [[p["renderer"], p["spp"], p["seconds"], p["build_seconds"], p["rmse"], p["rel_mse"]]
+             for p in res["points"]]))
+        blocks.append(m.figure(_plot_convergence(ctx, res, list(RENDERERS)),
+                               f"RMSE and relMSE against wall-clock seconds, log-log: {path.name}."))
     return blocks, results
 
 

@@ -3,6 +3,8 @@ reference), shown as the suite formats it (`bbh.comparisons.stability.format_mar
 into the report's table blocks so HTML, Markdown and results.json hold the same cells."""
 from __future__ import annotations
 
+import sys
+
 from .. import model as m
 
 ID, TITLE = "stability", "6. Stability"
@@ -45,12 +47,36 @@ def split_markdown(md: str) -> list[tuple[str, object]]:
     return parts
 
 
+def pieces(ctx) -> list:
+    """One piece per case of the suite."""
+    from ...stability.cases import CASES
+    from ...stability.runner import run_suite
+
+    from ..pieces import Piece
+
+    return [Piece(name, run_suite, {"rays_per_case": ctx.sizes.stability_rays, "cases": [name], "progress": False})
+            for name in CASES]
+
+
 def run(ctx) -> dict:
-    from ...stability import format_markdown, run_suite
+    from ..pieces import run_section
+
+    return run_section(sys.modules[__name__], ctx)
+
+
+def assemble(ctx, piece_results) -> dict:
+    from ...stability import format_markdown
+    from ...stability.runner import merge_results
+
+    from ..pieces import failures, hosts, ok
 
     rays = ctx.sizes.stability_rays
-    results = run_suite(rays_per_case=rays, progress=ctx.progress)
     blocks = [m.command(f"bbh stability --json  (here with {rays:,} rays per case)")]
+    blocks += [m.error(f"stability case {k}: {v}") for k, v in failures(piece_results).items()]
+    done = ok(piece_results)
+    if not done:
+        return m.section(ID, TITLE, blocks)
+    results = merge_results(list(done.values()))
     parts = split_markdown(format_markdown(results))
     n_tables = sum(kind == "table" for kind, _ in parts)
     k = 0
@@ -63,4 +89,4 @@ def run(ctx) -> dict:
         k += 1
         title = "Stability suite: one row per case and tracer" + (f" ({k} of {n_tables})" if n_tables > 1 else "")
         blocks.append(m.table(f"stability-{k}", title, [m.column(h) for h in headers], rows))
-    return m.section(ID, TITLE, blocks, {"rays_per_case": rays, "results": results})
+    return m.section(ID, TITLE, blocks, {"rays_per_case": rays, "results": results, "hosts": hosts(piece_results)})

@@ -3,6 +3,7 @@ from the GPU check's JSON when one is given or found."""
 from __future__ import annotations
 
 import importlib.util
+import sys
 
 import numpy as np
 
@@ -24,20 +25,43 @@ def _warp_status() -> str | None:
     return None
 
 
-def run(ctx) -> dict:
+def _peers() -> tuple:
+    return ("mitsuba-llvm", "embreex") + (() if _warp_status() else ("warp-cpu",))
+
+
+def pieces(ctx) -> list:
+    """One piece per mesh: every tracer on its rays, timed in one task (so each ratio to Mitsuba
+    pairs two timings from the same host)."""
     import bbh
     from bbh.meshes import ARTICLE_MESHES
 
-    from ...throughput import ratio_to, throughput
+    from ...throughput import throughput
+    from ..pieces import Piece, mesh_files
+
+    configs = [(b, None, t) for b in bbh.BUILDERS for t in bbh.TRAVERSALS]
+    return [Piece(mesh, throughput, {"mesh": mesh, "configs": configs, "rays": ctx.sizes.throughput_rays,
+                                     "repeats": ctx.sizes.throughput_repeats, "threads": None, "seed": ctx.ray_seed,
+                                     "peers": _peers()}, files=mesh_files(mesh), uses_mesh_dir=True)
+            for mesh in ARTICLE_MESHES]
+
+
+def run(ctx) -> dict:
+    from ..pieces import run_section
+
+    return run_section(sys.modules[__name__], ctx)
+
+
+def assemble(ctx, piece_results) -> dict:
+    import bbh
+    from bbh.meshes import ARTICLE_MESHES
+
+    from ...throughput import ratio_to
+    from ..pieces import failures, hosts, ok
 
     rays, repeats = ctx.sizes.throughput_rays, ctx.sizes.throughput_repeats
-    configs = [(b, None, t) for b in bbh.BUILDERS for t in bbh.TRAVERSALS]
     warp_missing = _warp_status()
-    peers = ("mitsuba-llvm", "embreex") + (() if warp_missing else ("warp-cpu",))
-    rows = []
-    with ctx.bar(len(ARTICLE_MESHES) * (len(configs) + len(peers)), "throughput") as bar:
-        for mesh in ARTICLE_MESHES:
-            rows += throughput(mesh, configs, rays, repeats, None, ctx.ray_seed, peers=peers, progress=bar)
+    done, where = ok(piece_results), hosts(piece_results)
+    rows = [r for mesh in ARTICLE_MESHES if mesh in done for r in done[mesh]]
     ratios = ratio_to(rows)
     blocks = [m.text(f"{rays:,} article rays per mesh, traced by every tracer in this run; time = median of "
                      f"{repeats} repeat(s) after a warm-up. Ours: production mode (counters compiled out), all "
@@ -50,6 +74,10 @@ def run(ctx) -> dict:
                         f"--builders {','.join(bbh.BUILDERS)}")]
     if warp_missing:
         blocks.append(m.unavailable(warp_missing))
+    blocks += [m.error(f"throughput on {k}: {v}") for k, v in failures(piece_results).items()]
+    if len(set(where.values())) > 1:
+        blocks.append(m.text("Meshes ran on several hosts (" + ", ".join(f"{k}: {v}" for k, v in where.items())
+                             + "); each ratio pairs timings from one host, Mrays/s across meshes do not compare."))
     table_rows = []
     for r in rows:
         ratio = ratios.get((r.mesh, r.config), 1.0 if r.tracer == "mitsuba-llvm" else None)
@@ -57,18 +85,20 @@ def run(ctx) -> dict:
                            r.config or None, r.mrays_per_s, ratio, 1e3 * r.build_seconds,
                            r.memory_bytes / r.triangles if r.memory_bytes else None, 100 * r.hit_rate,
                            100 * r.agreement if r.agreement is not None else None])
-    blocks.append(m.table(
-        "throughput-cpu", "CPU throughput",
-        [m.column("mesh"), m.column("tracer"), m.column("builder/traversal"), m.column("Mrays/s", ".2f"),
-         m.column("x Mitsuba", ".2f"), m.column("build ms", ".1f"), m.column("bytes/tri", ".1f"),
-         m.column("hit %", ".2f"), m.column("same prim %", ".3f")], table_rows,
-        note="bytes/tri: our node and index arrays per triangle; '-' where a peer does not report it."))
-    blocks.append(m.figure(_plot(ctx, rows), "Mrays/s per tracer and configuration, per mesh (same rays)."))
+    if table_rows:
+        blocks.append(m.table(
+            "throughput-cpu", "CPU throughput",
+            [m.column("mesh"), m.column("tracer"), m.column("builder/traversal"), m.column("Mrays/s", ".2f"),
+             m.column("x Mitsuba", ".2f"), m.column("build ms", ".1f"), m.column("bytes/tri", ".1f"),
+             m.column("hit %", ".2f"), m.column("same prim %", ".3f")], table_rows,
+            note="bytes/tri: our node and index arrays per triangle; '-' where a peer does not report it."))
+    if rows:
+        blocks.append(m.figure(_plot(ctx, rows), "Mrays/s per tracer and configuration, per mesh (same rays)."))
     gpu_blocks, gpu_data = _gpu_section(ctx)
     blocks += gpu_blocks
     return m.section(ID, TITLE, blocks, {"rays": rays, "repeats": repeats,
-                                         "rows": [dict(r.to_dict(), ratio_to_mitsuba=ratios.get((r.mesh, r.config)))
-                                                  for r in rows], "gpu": gpu_data})
+                                         "rows": [dict(r.to_dict(), ratio_to_mitsuba=ratios.get((r.mesh, r.config)),
+                                                       host=where.get(r.mesh)) for r in rows], "gpu": gpu_data})
 
 
 def _gpu_section(ctx):

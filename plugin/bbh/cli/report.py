@@ -33,6 +33,9 @@ def register(sub) -> None:
                         "when it exists)")
     p.add_argument("--seed", type=int, default=0, help="offset to every experiment's seed (default: 0)")
     p.add_argument("--no-progress", action="store_true", help="no progress bars")
+    from .engine_args import add_engine_args
+
+    add_engine_args(p)
     p.add_argument("--json", action="store_true", help="print a machine-readable summary of what was written")
     p.set_defaults(func=run)
 
@@ -63,15 +66,23 @@ def run(args) -> int:
         raise ValueError(f"--sections {args.sections!r} names no section (expected some of: {SECTION_HELP})")
     if args.seed < 0:
         raise ValueError(f"--seed must not be negative, got {args.seed}")
+    from .engine_args import check_engine_args
+
+    check_engine_args(args)
     argv = ["report"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "report" else None
     with _stdout_to_stderr(args.json):
         results = build_report(args.out, quick=args.quick, sections=sections, gpu_json=args.gpu_json,
-                               seed=args.seed, progress=not args.no_progress, argv=argv, force=args.force)
+                               seed=args.seed, progress=not args.no_progress, argv=argv, force=args.force,
+                               scheduler=args.scheduler, workers=args.workers, ship_data=args.ship_data,
+                               fresh=args.fresh)
     summary = {"out": args.out, "files": ["index.html", "README.md", "results.json"],
                "figures": [b["file"] for s in results["sections"] for b in s["blocks"] if b["type"] == "figure"],
                "sections": [{"id": s["id"], "title": s["title"], "status": s["status"]} for s in results["sections"]],
                "unavailable": results["unavailable"], "failed": results["failed"]}
     status = 1 if results["failed"] else 0  # the report is written either way; a failed section fails the run
+    if results["meta"]["engine"].get("interrupted"):
+        print(f"bbh report: interrupted; the partial report is in {args.out}", file=sys.stderr)
+        status = 130
     for f in results["failed"]:
         print(f"bbh report: error: [{f['section']}] {f['error']}", file=sys.stderr)
     if args.json:
@@ -83,4 +94,6 @@ def run(args) -> int:
                        f"report written to {args.out}/ (index.html, README.md, results.json, figures/)"))
     for u in results["unavailable"]:
         print(f"  [{u['section']}] {u['reason']}")
+    eng = results["meta"]["engine"]
+    print(f"{eng['executed']} piece(s) run ({eng['engine']}), {eng['cached']} from the cache in {args.out}/cache")
     return status
