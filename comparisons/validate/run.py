@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import tempfile
 from dataclasses import dataclass
-from pathlib import Path
 
 from ..engine.cache import TaskCache, task_key
 from ..engine.runner import Task, run_tasks

@@ -24,11 +24,12 @@ def register(sub) -> None:
                     "mitsuba3's src/render/tests/test_renders.py does: 2e6 samples per image, seed 0, "
                     "integrator=<integrator> as a scene parameter, the data's common/ folder on the file "
                     "resolver, a Z-test per pixel and channel in XYZ against the reference's variance (clamped "
-                    "at 1e-4), Sidak-corrected alpha 0.01 over the pixels, pass when 99.75 %% of the pixels pass. "
+                    "at 1e-4), Sidak-corrected alpha 0.01 over the pixels, pass when 99.75 % of the pixels pass. "
                     "Any other scene has its bbh render tested against the native one, as `bbh diff` does "
                     "(same-seed agreement, else a Welch test in expectation). Writes summary.json, table.md, "
                     "index.html (thumbnails, error images of failures) and images/ into --out. Exit status: 1 "
-                    "when a bbh verdict is worse than the native one, 2 for usage errors.")
+                    "when a bbh verdict is worse than the native one, 2 for usage errors.",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("paths", nargs="+", type=Path, metavar="PATH", help="scene files or folders of scenes")
     p.add_argument("--out", type=Path, default=DEFAULT_OUT,
                    help="output folder; must be new, empty, or written by an earlier bbh validate (it leaves a "
@@ -36,10 +37,11 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true", help="write into --out even if bbh validate did not write it")
     p.add_argument("--variant", default="llvm_ad_rgb", help="Mitsuba variant (scalar_* or llvm_*)")
     p.add_argument("--spp", type=int, default=None,
-                   help="samples per pixel for every scene (default: --spp-budget over the scene's pixels)")
+                   help="samples per pixel for every scene, instead of --spp-budget over the scene's pixels")
     p.add_argument("--spp-budget", type=int, default=2_000_000,
                    help="samples per image, spread over its pixels (Mitsuba's test: 2e6); lower it for quick runs "
-                        "(the statistic then has less power, and stays valid)")
+                        "(the Z-test then has less power, and estimates far from normal at a few samples, such as "
+                        "media, can fail for Mitsuba's own render too)")
     p.add_argument("--seed", type=int, default=0, help="sampler seed of both renders")
     p.add_argument("--replicates", type=int, default=4,
                    help="renders per side for the test in expectation of scenes without a reference")
@@ -47,8 +49,8 @@ def register(sub) -> None:
                    help="own: each scene with its own integrator; mitsuba: also the integrators Mitsuba's JIT test "
                         "adds (path scenes with prb and prb_projective, direct with direct_projective, volpath "
                         "with volpathmis and prbvolpath)")
-    p.add_argument("--traversal", default=None, choices=list(TRAVERSALS), help="the bbh shapes' traversal")
-    p.add_argument("--builder", default=None, choices=list(BUILDERS), help="the bbh shapes' builder")
+    p.add_argument("--traversal", default=None, choices=list(TRAVERSALS), help="the bbh shapes' traversal (None: the scenes' default)")
+    p.add_argument("--builder", default=None, choices=list(BUILDERS), help="the bbh shapes' builder (None: the scenes' default)")
     add_engine_args(p)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--json", action="store_true", help="print summary.json's content instead of the table")
