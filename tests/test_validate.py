@@ -214,3 +214,37 @@ def test_a_scene_that_fails_to_load_is_an_error_row(tmp_path, capfd):
     assert row["native"]["verdict"] == row["bbh"]["verdict"] == "error"
     assert "missing.obj" in row["native"]["error"] and "missing.obj" in row["bbh"]["error"]
     assert rc == 0 and "missing.obj" in stdout  # both sides fail alike; the reason is printed
+
+
+@needs_corpus
+def test_cache_keys_follow_the_inputs_and_bundles_carry_them(tmp_path):
+    """A task's key changes with any file the scene reads (here its reference image) and with the
+    settings; the --ship-data bundle holds those files in their layout, empty <path> folders too."""
+    from bbh.comparisons.engine.files import unpack
+    from bbh.comparisons.validate.run import plan
+    from bbh.comparisons.validate.scene_check import Settings
+
+    scene = copy_group(tmp_path / "data", SMALL[1])
+    jobs, keys, _ = plan([scene], Settings())
+    assert plan([scene], Settings())[1] == keys
+    assert plan([scene], Settings(spp_budget=1000))[1] != keys
+    ref = scene.parent / "refs" / "test_spot_ref_rgb.exr"
+    ref.write_bytes(ref.read_bytes() + b"\0")
+    assert plan([scene], Settings())[1] != keys
+    jobs, _, _ = plan([scene], Settings(), ship_data=True)
+    places = unpack(jobs[0].data, tmp_path / "unpacked")
+    copied = places[0]
+    assert copied.name == scene.name and copied.read_bytes() == scene.read_bytes()
+    assert (copied.parent / "refs" / "test_spot_ref_rgb.exr").read_bytes() == ref.read_bytes()
+    assert (copied.parent / "textures" / "de_bruijn_pattern.png").is_file()  # a texture the scene names
+    assert (copied.parent / "../../../common").resolve().is_dir()  # its <path>, though no file is used there
+
+
+@needs_corpus
+def test_mitsubas_extra_integrators_are_planned():
+    from bbh.comparisons.validate.scene_check import plan_rows
+
+    assert plan_rows(SCENES / SMALL[0], "llvm_ad_rgb") == ["path"]
+    assert plan_rows(SCENES / SMALL[0], "llvm_ad_rgb", "mitsuba") == ["path", "prb", "prb_projective"]
+    assert plan_rows(SCENES / SMALL[1], "llvm_ad_rgb", "mitsuba") == ["direct", "direct_projective"]
+    assert plan_rows(ROOT / "scenes" / "icosahedron.xml", "llvm_ad_rgb", "mitsuba") == [None]  # its own

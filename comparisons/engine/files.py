@@ -26,23 +26,40 @@ def content_hash(files) -> str:
     return h.hexdigest()
 
 
+def _package_files() -> list[Path]:
+    """The package's Python modules (bbh and bbh.comparisons, wherever an editable or a wheel
+    install puts them; the scenes left out) and its compiled core and plugin."""
+    import importlib.util
+
+    import bbh
+    import bbh.comparisons
+
+    files = set()
+    for pkg in (bbh, bbh.comparisons):
+        root = Path(pkg.__file__).parent
+        files.update(f.resolve() for f in root.rglob("*.py")
+                     if "__pycache__" not in f.parts and f.relative_to(root).parts[0] != "scenes")
+    core = importlib.util.find_spec("bbh._core")
+    if core is not None and core.origin:
+        files.add(Path(core.origin).resolve())
+    from bbh.mitsuba.shape_plugin import plugin_file
+
+    if plugin_file().is_file():
+        files.add(plugin_file().resolve())
+    return sorted(files)
+
+
 @lru_cache(maxsize=1)
 def code_fingerprint() -> str:
-    """The package version and a hash of its installed modules and compiled libraries: a cached
-    task is reused only by the code that made it (an edited source checkout has another)."""
-    import bbh
-
+    """The package version and a hash of its modules and compiled libraries: a cached task is
+    reused only by the code that made it (an edited source checkout has another fingerprint)."""
     try:
         version = metadata.version("mitsuba-bbh")
     except metadata.PackageNotFoundError:
         version = "unknown"
-    roots = [Path(p) for p in bbh.__path__]
-    files = sorted({f.resolve() for r in roots for pat in ("*.py", "*.so") for f in r.rglob(pat)
-                    if "__pycache__" not in f.parts and "scenes" not in f.relative_to(r).parts[:1]})
     h = hashlib.sha256(version.encode())
-    for f in files:
-        h.update(str(f.name).encode())
-        h.update(f.read_bytes())
+    for f in _package_files():
+        h.update(f.name.encode() + b"\0" + f.read_bytes())
     return f"{version}+{h.hexdigest()[:16]}"
 
 
