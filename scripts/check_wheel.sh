@@ -65,6 +65,13 @@ PLUGIN=$("$TMP/venv/bin/python" -c "from bbh.mitsuba.shape_plugin import plugin_
 if readelf -d "$PLUGIN" | grep -E "R(UN)?PATH" | grep -q "pip-build-env\|$TMP/build"; then
   echo "check_wheel: the plugin's rpath points into the build environment" >&2; exit 1
 fi
+CORPUS="$REPO/data/mitsuba-test-scenes/tests/scenes"
+if [ -d "$CORPUS" ]; then
+  echo "check_wheel: bbh validate (two of Mitsuba's render-test scenes, low budget)"
+  "$BBH" validate "$CORPUS/spot_light" "$CORPUS/floating_sphere" --spp-budget 20000 --no-progress \
+    --out "$RUN/validate" > validate.txt
+  grep -q "PASSED" validate.txt && test -s "$RUN/validate/summary.json" && test -s "$RUN/validate/index.html"
+fi
 echo "check_wheel: bbh report --quick"
 "$BBH" report --quick --no-progress --out "$RUN/report" > report.txt
 test -s "$RUN/report/index.html" && test -s "$RUN/report/results.json"

@@ -39,3 +39,36 @@ def test_stability_pieces_on_two_workers_match_in_process_and_are_cached(tmp_pat
     res3, _, tables3 = _tables(there)
     assert res3["meta"]["engine"]["executed"] == 0 and res3["meta"]["engine"]["cached"] == len(cases)
     assert tables3 == tables2
+
+
+def _read_scene_and_mesh(scene: str, mesh: str) -> tuple:
+    """A piece function: what it sees of its inputs where it runs."""
+    import os
+    from pathlib import Path
+
+    from bbh.data import mesh_dir
+
+    return scene, Path(scene).read_bytes(), str(mesh_dir()), (mesh_dir() / mesh).read_bytes(), os.getpid()
+
+
+def test_shipped_pieces_read_copies_of_their_files():
+    """--ship-data: a piece's scene and the meshes reach it as bytes, unpacked into a scratch
+    folder; the path argument and the mesh folder point at the copies while it runs."""
+    import os
+
+    from bbh.comparisons.report.pieces import Piece, call_piece, mesh_files, piece_bundle, scene_files
+    from bbh.comparisons.report.settings import find_scene
+    from bbh.data import mesh_dir
+
+    scene = find_scene("bunny")
+    files = scene_files(scene) + mesh_files("bunny")
+    assert any(f.name == "bunny.ply" for f in files)
+    p = Piece("bunny", _read_scene_and_mesh, {"scene": str(scene), "mesh": "bunny.ply"}, files=files,
+              path_kwargs=("scene",), uses_mesh_dir=True)
+    before = str(mesh_dir())
+    got = call_piece(p.fn, p.kwargs, piece_bundle(p))
+    path, text, meshes, ply, pid = got["result"]
+    assert path != str(scene) and text == scene.read_bytes() and got["host"]
+    assert meshes != before and ply == (mesh_dir() / "bunny.ply").read_bytes()
+    assert str(mesh_dir()) == before and pid == os.getpid()  # restored after the piece
+    assert not os.path.exists(path)  # the scratch copy is gone
