@@ -2,7 +2,9 @@
 
 The scene is rendered twice with its own integrator, through `render_file`'s shape-plugin route:
 over Mitsuba's own meshes (accel='mitsuba', the native render) and with every mesh swapped for a
-`bbh` shape (the bbh render), at the same seed. Then:
+`bbh` shape (the bbh render), at the same seed, each after a discarded 1-spp warm-up render (so
+that neither time includes compiling kernels: with Dr.Jit's kernel cache cold, as after a change
+to the plugin, compilation took 1-4 s per render). Then:
 - a scene in Mitsuba's render-test layout (comparisons/render_tests.py) gets Mitsuba's own verdict
   for each render against its reference, at Mitsuba's sample budget (or the one given);
 - any other scene gets the bbh render tested against the native one, as `bbh diff` does
@@ -49,6 +51,7 @@ class Settings:
     replicates: int = 4                # per side, for a pairwise test in expectation
     traversal: str | None = None       # the bbh shapes' (None: the default)
     builder: str | None = None
+    warmup: bool = True                # a discarded 1-spp render per side first: times exclude compiling
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -200,6 +203,8 @@ def _check(scene, integrator, settings, search_paths, row) -> None:
     renders = {}
     for side, accel in (("native", "mitsuba"), ("bbh", "bbh")):
         try:
+            if settings.warmup:  # compiles the kernels (Dr.Jit caches them), so the timed render excludes that
+                _render(scene, settings, accel, 1, settings.seed, scene_defines(scene, integrator, 1), search_paths)
             r = _render(scene, settings, accel, spp, settings.seed, defines, search_paths)
         except Exception as e:  # noqa: BLE001
             row[side] = {"verdict": ERROR, "seconds": None, "error": describe_error(e)}

@@ -49,6 +49,9 @@ def register(sub) -> None:
                    help="own: each scene with its own integrator; mitsuba: also the integrators Mitsuba's JIT test "
                         "adds (path scenes with prb and prb_projective, direct with direct_projective, volpath "
                         "with volpathmis and prbvolpath)")
+    p.add_argument("--no-warmup", action="store_true",
+                   help="time each render without a 1-spp warm-up render first (the times then include compiling "
+                        "Dr.Jit's kernels wherever its kernel cache is cold)")
     p.add_argument("--traversal", default=None, choices=list(TRAVERSALS), help="the bbh shapes' traversal (None: the scenes' default)")
     p.add_argument("--builder", default=None, choices=list(BUILDERS), help="the bbh shapes' builder (None: the scenes' default)")
     add_engine_args(p)
@@ -75,7 +78,8 @@ def run(args) -> int:
     if not supports_variant(args.variant):
         raise ValueError(f"--variant {args.variant}: the bbh shape plugin runs in scalar_* and llvm_* variants only")
     settings = Settings(variant=args.variant, spp=args.spp, spp_budget=args.spp_budget, seed=args.seed,
-                        replicates=args.replicates, traversal=args.traversal, builder=args.builder)
+                        replicates=args.replicates, traversal=args.traversal, builder=args.builder,
+                        warmup=not args.no_warmup)
     argv = ["validate"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "validate" else None
     meta = header(argv)
     data = validate(args.paths, args.out, settings, integrators=args.integrators, meta=meta, scheduler=args.scheduler,
