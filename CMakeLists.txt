@@ -25,6 +25,7 @@ add_library(bbh_cpu STATIC
   cuda_core/src/cpu_batch.cpp
   cuda_core/src/mesh_accel.cpp
   cuda_core/src/tree_layouts.cpp
+  cuda_core/src/refit.cpp
   cuda_core/src/wide_builder.cpp
   cuda_core/src/shared_leaf_builder.cpp
   cuda_core/src/isa/isa_scalar.cpp)

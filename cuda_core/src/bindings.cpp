@@ -12,6 +12,7 @@
 #include "builder.h"
 #include "cpu_batch.h"
 #include "cpu_isa.h"
+#include "refit.h"
 #include "tree_layouts.h"
 
 namespace nb = nanobind;
@@ -50,6 +51,18 @@ struct Tree : bbh::TreeLayouts {
         build_seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     }
     size_t layout_bytes(int traversal) const { return TreeLayouts::layout_bytes(bbh::Traversal(traversal)); }
+
+    // New positions for the faces the tree was built over (checked in Python): every layout
+    // built so far is refitted. Returns its seconds.
+    double refit(Mat3f vertices, Mat3i faces) {
+        if (faces.shape(0) != tree.prim_ids.size()) throw nb::value_error("refit needs the faces the tree was built for");
+        const auto start = std::chrono::steady_clock::now();
+        {
+            nb::gil_scoped_release release;
+            bbh::refit_layouts(*this, vertices.data(), faces.data(), faces.shape(0));
+        }
+        return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+    }
 };
 
 bbh::RayBatch make_batch(FloatIn ox, FloatIn oy, FloatIn oz, FloatIn dx, FloatIn dy, FloatIn dz,
@@ -166,6 +179,9 @@ NB_MODULE(_core, m) {
         .def_prop_ro("memory_bytes", &Tree::memory_bytes)
         .def("layout_bytes", &Tree::layout_bytes, "traversal"_a)
         .def_prop_ro("build_seconds", [](const Tree& t) { return t.build_seconds; })
+        .def("refit", &Tree::refit, "vertices"_a, "faces"_a)
+        .def("sah_cost", [](const Tree& t, int traversal) { return bbh::sah_cost(t, bbh::Traversal(traversal)); },
+             "traversal"_a)
         .def_prop_ro("wide_build_seconds", [](const Tree& t) { return t.wide_build_seconds; })
         .def_prop_ro("wide_node_count", [](const Tree& t) { return t.wide.nodes.size(); })
         .def("prepare", [](Tree& t, int traversal) { t.for_traversal(traversal); },

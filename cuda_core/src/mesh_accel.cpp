@@ -1,11 +1,13 @@
 #include "mesh_accel.h"
 
 #include <atomic>
+#include <chrono>
 #include <cmath>
 #include <stdexcept>
 #include <vector>
 
 #include "cpu_batch.h"
+#include "refit.h"
 #include "tree_layouts.h"
 
 namespace bbh {
@@ -19,18 +21,74 @@ uint32_t default_leaf_size(BuilderKind builder) { return builder == BuilderKind:
 
 }  // namespace
 
+void check_vertices(const float* vertices, size_t vertex_count) {
+    for (size_t i = 0; i < 3 * vertex_count; ++i)
+        if (!std::isfinite(vertices[i]))
+            throw std::invalid_argument("vertex " + std::to_string(i / 3) + " is not finite (NaN or inf)");
+}
+
+void check_faces(const uint32_t* faces, size_t face_count, size_t vertex_count) {
+    if (face_count >= (size_t(1) << 24))
+        throw std::invalid_argument("meshes of 2^24 or more triangles are not supported, got " +
+                                    std::to_string(face_count));
+    for (size_t i = 0; i < 3 * face_count; ++i)
+        if (faces[i] >= vertex_count)
+            throw std::invalid_argument("face " + std::to_string(i / 3) + " refers to vertex " +
+                                        std::to_string(faces[i]) + " of " + std::to_string(vertex_count));
+}
+
 int traversal_from_name(const std::string& name) {
     for (int i = 0; i < kTraversalCount; ++i)
         if (name == kTraversalNames[i]) return i;
     return -1;
 }
 
+namespace {
+
+// The faces as the builder takes them, after the checks.
+std::vector<int32_t> checked_faces(const float* vertices, size_t vertex_count, const uint32_t* faces,
+                                   size_t face_count) {
+    check_vertices(vertices, vertex_count);
+    check_faces(faces, face_count, vertex_count);
+    return std::vector<int32_t>(faces, faces + 3 * face_count);
+}
+
+double seconds_since(std::chrono::steady_clock::time_point start) {
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+}  // namespace
+
 struct MeshAccel::Impl {
     TreeLayouts layouts;
     size_t node_count = 0;  // of the binary tree, before a wide layout replaced it
+    size_t face_count = 0;
     BBHView view;
     TraceOptions options;
+    BuildParams build_params;
+    double rebuild_threshold = MeshAccelParams::kDefaultRebuildThreshold;
+    double built_cost = 0.0;  // sah_cost right after the last build
     mutable std::atomic<uint64_t> rays{0}, box_tests{0}, tri_tests{0};
+
+    void build(const float* vertices, size_t vertex_count, const int32_t* faces, size_t count) {
+        TreeLayouts fresh;
+        fresh.tree = build_tree(vertices, vertex_count, faces, count, build_params);
+        fresh.prepare(options.traversal);
+        node_count = fresh.tree.nodes.size();
+        if (options.traversal == Traversal::Wide || options.traversal == Traversal::Wide8) {
+            // The wide layouts hold their own boxes, triangles and ids: the binary arrays are not
+            // read again (a refit rewrites the wide layout alone), and a shape keeps only what its
+            // traversal needs.
+            BuiltTree& t = fresh.tree;
+            std::vector<Node>().swap(t.nodes);
+            std::vector<Vec3>().swap(t.verts);
+            std::vector<int32_t>().swap(t.prim_ids);
+        }
+        layouts = std::move(fresh);
+        face_count = count;
+        view = layouts.view();
+        built_cost = bbh::sah_cost(layouts, options.traversal);
+    }
 
     // One packet on the calling thread (Embree's), through the core's single-thread entry point:
     // the fastest instruction set the CPU has, inactive lanes skipped.
@@ -61,43 +119,45 @@ MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t*
     if (traversal < 0)
         throw std::invalid_argument("traversal must be one of baseline, cutoff, dirheur, ordered, wide, wide8; got \"" +
                                     params.traversal + "\"");
-    if (params.leaf_size != -1 && (params.leaf_size < 1 || params.leaf_size > 1024))
-        throw std::invalid_argument("leaf_size must be between 1 and 1024, got " + std::to_string(params.leaf_size));
-    // The triangle index travels back to Mitsuba as an exactly representable float.
-    if (face_count >= (size_t(1) << 24))
-        throw std::invalid_argument("meshes of 2^24 or more triangles are not supported, got " +
-                                    std::to_string(face_count));
-    for (size_t i = 0; i < 3 * vertex_count; ++i)
-        if (!std::isfinite(vertices[i]))
-            throw std::invalid_argument("vertex " + std::to_string(i / 3) + " is not finite (NaN or inf)");
-    std::vector<int32_t> face_ids(3 * face_count);
-    for (size_t i = 0; i < 3 * face_count; ++i) {
-        if (faces[i] >= vertex_count)
-            throw std::invalid_argument("face " + std::to_string(i / 3) + " refers to vertex " +
-                                        std::to_string(faces[i]) + " of " + std::to_string(vertex_count));
-        face_ids[i] = int32_t(faces[i]);
-    }
-
-    BuildParams bp;
-    bp.builder = builder;
-    bp.leaf_size = params.leaf_size == -1 ? default_leaf_size(builder) : uint32_t(params.leaf_size);
+    if (params.leaf_size != 0 && (params.leaf_size < 1 || params.leaf_size > MeshAccelParams::kMaxLeafSize))
+        throw std::invalid_argument("leaf_size must be between 1 and " + std::to_string(MeshAccelParams::kMaxLeafSize) +
+                                    ", got " + std::to_string(params.leaf_size));
+    if (!(params.rebuild_threshold >= 1.0))
+        throw std::invalid_argument("rebuild_threshold must be at least 1 (a refit is never cheaper than the build), "
+                                    "got " + std::to_string(params.rebuild_threshold));
+    const std::vector<int32_t> face_ids = checked_faces(vertices, vertex_count, faces, face_count);
     Impl& m = *impl_;
-    m.layouts.tree = build_tree(vertices, vertex_count, face_ids.data(), face_count, bp);
-    m.layouts.prepare(Traversal(traversal));
-    m.node_count = m.layouts.tree.nodes.size();
-    if (traversal == int(Traversal::Wide) || traversal == int(Traversal::Wide8)) {
-        // The wide layouts hold their own boxes, triangles and ids: the binary arrays are not
-        // read again, and a shape keeps only what its traversal needs.
-        BuiltTree& t = m.layouts.tree;
-        std::vector<Node>().swap(t.nodes);
-        std::vector<Vec3>().swap(t.verts);
-        std::vector<int32_t>().swap(t.prim_ids);
-    }
-    m.view = m.layouts.view();
+    m.build_params.builder = builder;
+    m.build_params.leaf_size = params.leaf_size == 0 ? default_leaf_size(builder) : uint32_t(params.leaf_size);
     m.options = TraceOptions{Traversal(traversal), false, params.robust, params.counters};
+    m.rebuild_threshold = params.rebuild_threshold;
+    m.build(vertices, vertex_count, face_ids.data(), face_count);
 }
 
 MeshAccel::~MeshAccel() = default;
+
+MeshAccelUpdate MeshAccel::update(const float* vertices, size_t vertex_count, const uint32_t* faces,
+                                  size_t face_count, bool faces_changed) {
+    const auto start = std::chrono::steady_clock::now();
+    const std::vector<int32_t> face_ids = checked_faces(vertices, vertex_count, faces, face_count);
+    Impl& m = *impl_;
+    MeshAccelUpdate u;
+    if (!faces_changed && face_count == m.face_count && face_count > 0) {
+        refit_layouts(m.layouts, vertices, face_ids.data(), face_count);
+        m.view = m.layouts.view();
+        u.built_cost = m.built_cost;
+        u.cost = bbh::sah_cost(m.layouts, m.options.traversal);
+        u.rebuilt = u.cost > m.rebuild_threshold * m.built_cost;
+    } else {
+        u.rebuilt = true;
+    }
+    if (u.rebuilt) {
+        m.build(vertices, vertex_count, face_ids.data(), face_count);
+        u.built_cost = u.cost = m.built_cost;
+    }
+    u.seconds = seconds_since(start);
+    return u;
+}
 
 void MeshAccel::intersect(const RayPacket& rays, const PacketHits& out) const {
     impl_->trace(rays, false, HitBatch{out.t, out.u, out.v, out.prim});
@@ -109,6 +169,8 @@ void MeshAccel::occluded(const RayPacket& rays, bool* hit) const {
     impl_->trace(rays, true, HitBatch{t, u, v, prim});
     for (int i = 0; i < rays.count; ++i) hit[i] = prim[i] >= 0;
 }
+
+double MeshAccel::sah_cost() const { return bbh::sah_cost(impl_->layouts, impl_->options.traversal); }
 
 size_t MeshAccel::memory_bytes() const { return impl_->layouts.memory_bytes(); }
 

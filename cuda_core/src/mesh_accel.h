@@ -12,9 +12,25 @@ namespace bbh {
 struct MeshAccelParams {
     std::string builder = "sah";    // "median" or "sah"
     std::string traversal = "wide8"; // any name of traversal_from_name()
-    int leaf_size = -1;             // -1: the builder's default
+    int64_t leaf_size = 0;          // 0: the builder's default; else 1 .. kMaxLeafSize
     bool robust = false;            // watertight triangle and conservative box tests
     bool counters = false;          // add up box and triangle tests (CountingMode)
+    // A refitted tree whose SAH cost (refit.h: sah_cost) exceeds this multiple of the cost it
+    // was built with is rebuilt instead (update()).
+    double rebuild_threshold = kDefaultRebuildThreshold;
+
+    static constexpr int64_t kMaxLeafSize = 1024;
+    // Refitting keeps a tree whose boxes were chosen for other positions; past half again its
+    // built cost, a rebuild (a few times a refit's time) pays for itself within a few renders.
+    static constexpr double kDefaultRebuildThreshold = 1.5;
+};
+
+// What MeshAccel::update did.
+struct MeshAccelUpdate {
+    bool rebuilt = false;     // false: refitted
+    double built_cost = 0.0;  // SAH cost of the tree as last built
+    double cost = 0.0;        // SAH cost after the update (after the refit, if it was rebuilt)
+    double seconds = 0.0;
 };
 
 // Up to kMaxLanes rays of one packet, structure of arrays; inactive lanes are not traced and
@@ -37,6 +53,12 @@ struct MeshAccelStats {
     uint64_t rays = 0, box_tests = 0, tri_tests = 0;
 };
 
+// The checks every build and update makes, each throwing std::invalid_argument that names the
+// first bad vertex or face: finite vertices; indices below vertex_count, and fewer than 2^24
+// triangles (the index travels back to Mitsuba as an exactly representable float).
+void check_vertices(const float* vertices, size_t vertex_count);
+void check_faces(const uint32_t* faces, size_t face_count, size_t vertex_count);
+
 class MeshAccel {
 public:
     // vertices: vertex_count x 3 floats; faces: face_count x 3 indices. Throws
@@ -47,6 +69,14 @@ public:
     MeshAccel(const MeshAccel&) = delete;
     MeshAccel& operator=(const MeshAccel&) = delete;
 
+    // The mesh moved or changed: new vertices (any count) and faces, validated as by the
+    // constructor. With the same faces (faces_changed false and the same face count) the tree
+    // is refitted, and rebuilt only if the refit's SAH cost grew past params.rebuild_threshold
+    // times its built cost; otherwise it is rebuilt. Throws std::invalid_argument before
+    // changing anything.
+    MeshAccelUpdate update(const float* vertices, size_t vertex_count, const uint32_t* faces, size_t face_count,
+                           bool faces_changed);
+
     // Closest hit of each active lane (tmin 0, as Mitsuba's rays have none).
     void intersect(const RayPacket& rays, const PacketHits& out) const;
     // Any hit in (0, tmax) of each active lane: shadow rays.
@@ -55,6 +85,7 @@ public:
     size_t memory_bytes() const;
     uint32_t depth() const;
     size_t node_count() const;
+    double sah_cost() const;  // of the layout the traversal reads (refit.h)
     // Counter totals since construction (zeros unless params.counters).
     MeshAccelStats stats() const;
 

@@ -27,10 +27,14 @@ void TreeLayouts::prepare(Traversal traversal) {
     if (traversal == Traversal::Wide8 && !wide8_built) {
         wide_build_seconds = timed([&] {
             wide8 = collapse_to_wide8(tree);
-            if (wide8.nodes.size() <= kPacketTreeNodes) wide8_shared = share_leaf_vertices(wide8);
+            share_small_leaves();
         });
         wide8_built = true;
     }
+}
+
+void TreeLayouts::share_small_leaves() {
+    wide8_shared = wide8.nodes.size() <= kPacketTreeNodes ? share_leaf_vertices(wide8) : SharedLeaves{};
 }
 
 BBHView TreeLayouts::view() const {

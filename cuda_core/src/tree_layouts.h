@@ -20,6 +20,9 @@ struct TreeLayouts {
 
     // Builds the layout `traversal` reads if it is missing. Not thread-safe: callers serialise.
     void prepare(Traversal traversal);
+    // The robust packets' shared-vertex leaves, for 8-wide trees small enough to be traced
+    // as packets whatever the rays (after the collapse, and again after a refit).
+    void share_small_leaves();
     BBHView view() const;
     // What one traversal reads: the binary layout, or the 4- or 8-wide one.
     size_t layout_bytes(Traversal traversal) const;

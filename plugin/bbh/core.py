@@ -72,6 +72,24 @@ class BBH:
         total of every layout built so far."""
         return int(self._tree.layout_bytes(traversal_id(traversal)))
 
+    def refit(self, vertices) -> float:
+        """Moves the mesh's vertices (same count, same faces) and refits the tree: the
+        structure is kept, the triangles and every box are recomputed bottom up, in every
+        layout built so far. Returns its seconds. Hits are exact for the new positions, but a
+        tree refitted far from the positions it was built for traces slower: compare
+        sah_cost() before and after, and build a new BBH when it has grown much."""
+        v, _ = as_mesh_arrays(vertices, self.faces)
+        if v.shape != self.vertices.shape:
+            raise ValueError(f"refit needs the same vertex count: the tree was built over {len(self.vertices)} "
+                             f"vertices, got {len(v)} (build a new BBH for another mesh)")
+        self.vertices = np.array(v, copy=True)
+        return float(self._tree.refit(self.vertices, self.faces))
+
+    def sah_cost(self, traversal: str = "wide8") -> float:
+        """Surface-area cost of the layout a traversal reads (node visits and leaf steps weighted
+        by box area, relative to the root's): only its ratio to another tree's means something."""
+        return float(self._tree.sah_cost(traversal_id(traversal)))
+
     def node_table(self) -> dict:
         """The node array as NumPy arrays (a copy), for inspection and tests."""
         return {k: np.asarray(v) for k, v in self._tree.node_table().items()}

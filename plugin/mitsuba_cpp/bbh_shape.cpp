@@ -1,13 +1,13 @@
-// The `bbh` Mitsuba shape: one triangle mesh traced through the project's BBH core.
+// The `bbh` Mitsuba shape: one triangle mesh traced through the project's BBH core, a drop-in
+// for the mesh it wraps.
 //
 // Embree, Mitsuba's own accelerator, sees this shape as one user-geometry primitive bounded by
 // the mesh's box and calls back into it with packets of rays (llvm variants) or single rays
-// (scalar variants); the BBH core answers them. Shading is the owned mesh's: the hit triangle
-// travels back to Mitsuba inside prim_uv.x (Embree keeps only t and prim_uv of a user shape)
-// and compute_surface_interaction rebuilds the barycentrics and asks the mesh, so normals, uv,
-// dp_du/dp_dv and attributes are exactly what the mesh itself would give.
+// (scalar variants); the BBH core answers them. Everything else is the wrapped mesh's, asked
+// through this shape: shading (normals, uv, dp_du/dp_dv, attributes), area-emitter sampling,
+// its parameters under mi.traverse, and the silhouette machinery of the projective integrators.
 //
-// This translation unit is compiled with the wheel's ABI flags (CMakeLists.txt); the core is
+// This translation unit is compiled with the wheel's ABI flags (plugin.cmake); the core is
 // reached only through mesh_accel.h, whose interface holds no Mitsuba or Dr.Jit types.
 #include <mitsuba/core/plugin.h>
 #include <mitsuba/core/properties.h>
@@ -17,33 +17,118 @@
 #include <algorithm>
 #include <memory>
 #include <stdexcept>
+#include <unordered_map>
 #include <vector>
 
 #include "mesh_accel.h"
+#include "mesh_parameters.h"
+#include "ray_lanes.h"
 
 NAMESPACE_BEGIN(mitsuba)
+
+/**!
+
+.. _shape-bbh:
+
+BBH-traced mesh (:monosp:`bbh`)
+-------------------------------
+
+.. pluginparameters::
+
+ * - (nested mesh)
+   - |shape|
+   - The mesh to trace: a nested ``ply``, ``obj``, ``serialized``, ``rectangle``, ``cube`` ...
+     shape. Several nested meshes are merged into one (they must share one BSDF object).
+ * - filename
+   - |string|
+   - Instead of a nested mesh: a ``.ply``, ``.obj`` or ``.serialized`` file, loaded by Mitsuba's
+     own loader with this shape's ``to_world``, ``face_normals`` and ``flip_normals``.
+ * - builder
+   - |string|
+   - ``sah`` (binned surface-area heuristic) or ``median`` (the reference article's). (Default: ``sah``)
+ * - traversal
+   - |string|
+   - ``wide8`` (8-wide nodes, AVX2/AVX-512), ``wide``, ``ordered``, ``dirheur``, ``cutoff`` or
+     ``baseline``. (Default: ``wide8``)
+ * - leaf_size
+   - |int|
+   - Largest leaf (sah) or split threshold (median), 1 to 1024. (Default: 8 for sah, 1 for median)
+ * - robust
+   - |bool|
+   - Watertight triangle test and conservative box tests. (Default: |false|)
+ * - counters
+   - |bool|
+   - Count box and triangle tests; the totals are logged when the shape is destroyed. (Default: |false|)
+ * - rebuild_threshold
+   - |float|
+   - After an edit of ``vertex_positions`` the tree is refitted (same structure, boxes recomputed
+     bottom up); it is rebuilt instead when the refitted tree's SAH cost exceeds this multiple
+     of its cost when built. Edits of ``faces`` always rebuild. (Default: 1.5)
+ * - vertex_positions, faces, vertex_normals, vertex_texcoords, (mesh attributes)
+   - |tensor|
+   - The wrapped mesh's buffers, under this shape's id (``obj.vertex_positions`` for a shape with
+     id ``obj``, as Mitsuba's mesh would list them).
+   - |exposed|, |differentiable|, |discontinuous| (as for a mesh)
+ * - silhouette_sampling_weight
+   - |float|
+   - Weight of this shape when sampling silhouettes in the scene. (Default: 1)
+   - |exposed|
+
+BSDF, area emitter and media are declared on the ``bbh`` shape (an emitter on the nested mesh is
+refused: Mitsuba would never sample it). The nested mesh is not part of the scene: Embree sees
+one user-geometry primitive per ``bbh`` shape.
+
+Of the virtual functions of ``Shape`` that ``Mesh`` implements, these are forwarded to the
+wrapped mesh: ``bbox``, ``surface_area``, ``sample_position``, ``pdf_position``,
+``compute_surface_interaction`` (``RayFlags`` such as ``FollowShape`` and ``DetachShape`` act as on
+the mesh), ``has_attribute``, ``eval_attribute``, ``eval_attribute_1``, ``eval_attribute_3``,
+``eval_parameterization``, ``sample_silhouette``, ``invert_silhouette_sample``,
+``differential_motion``, ``primitive_silhouette_projection``, ``precompute_silhouette``,
+``sample_precomputed_silhouette``, ``has_flipped_normals``, ``remove_attribute``, ``set_bsdf`` (the
+mesh keeps the shape's BSDF, whose flags its silhouette sampling reads), ``parameters_grad_enabled``,
+``traverse`` and ``parameters_changed`` (then the tree is refitted or rebuilt). Silhouette samples
+and surface interactions name this shape, not the mesh. Deliberately different: ``primitive_count``
+is 1 (``effective_primitive_count`` is the triangle count) and ``describe`` is ``Shape``'s (a
+custom bounding-box shape), since Embree must call the BBH back instead of tracing the triangles
+itself. ``shape_type`` is ``Mesh`` so that the projective integrators project silhouettes as on a
+mesh; ``is_mesh()`` is true, but the object is no ``mi.Mesh``.
+
+Raw preliminary intersections: Embree keeps only ``t`` and ``prim_uv`` of a user shape, so
+``scene.ray_intersect_preliminary`` reports ``prim_index`` 0 and carries the triangle in
+``prim_uv.x`` with ``prim_uv.y`` = -1. ``compute_surface_interaction`` takes either that form or
+Mitsuba's own (``prim_index`` the triangle, ``prim_uv`` its barycentrics), which the projective
+integrators build themselves.
+
+Only the scalar and llvm variants: Mitsuba's OptiX pipeline cannot call a custom shape, so cuda
+variants render through the project's ``bbh_*`` integrators.
+*/
 
 template <typename Float, typename Spectrum>
 class BBHShape final : public Shape<Float, Spectrum> {
 public:
-    MI_IMPORT_BASE(Shape, m_to_world, m_is_instance, m_bsdf, m_emitter, m_interior_medium,
-                   m_exterior_medium, initialize)
+    MI_IMPORT_BASE(Shape, m_to_world, m_is_instance, m_bsdf, m_emitter, m_interior_medium, m_exterior_medium,
+                   m_shape_type, m_discontinuity_types, initialize, mark_dirty)
     MI_IMPORT_TYPES(Mesh, BSDF, Medium)
     using typename Base::ScalarIndex;
     using typename Base::ScalarSize;
+    using Index = typename Base::Index;
 
     BBHShape(const Properties &props) : Base(props) {
         m_mesh = nested_or_loaded_mesh(props);
         adopt_mesh_materials(props);
-
-        bbh::MeshAccelParams p;
-        p.builder = props.get<std::string>("builder", p.builder);
-        p.traversal = props.get<std::string>("traversal", p.traversal);
-        p.leaf_size = (int) props.get<int64_t>("leaf_size", p.leaf_size);
-        p.robust = props.get<bool>("robust", p.robust);
-        p.counters = props.get<bool>("counters", p.counters);
-        m_params = p;
-        build_accel();
+        m_params = accel_params(props);
+        // As on the mesh: the projective integrators dispatch on the type and sample the
+        // discontinuities it declares (its perimeter).
+        m_shape_type = ShapeType::Mesh;
+        m_discontinuity_types = m_mesh->silhouette_discontinuity_types();
+        record_attribute_sizes();
+        HostMesh host = host_mesh();
+        try {
+            m_accel = std::make_unique<bbh::MeshAccel>(host.vertices.data(), host.vertex_count(), host.faces.data(),
+                                                       host.face_count(), m_params);
+        } catch (const std::invalid_argument &e) {
+            Throw("bbh shape \"%s\": %s", m_mesh->id(), e.what());
+        }
         initialize();
     }
 
@@ -53,6 +138,7 @@ public:
     ScalarSize primitive_count() const override { return 1; }
     ScalarSize effective_primitive_count() const override { return m_mesh->face_count(); }
     Float surface_area() const override { return m_mesh->surface_area(); }
+    bool has_flipped_normals() const override { return m_mesh->has_flipped_normals(); }
 
     // Area emitters sample the mesh's surface (the mesh keeps its own area distribution).
     PositionSample3f sample_position(Float time, const Point2f &sample, Mask active) const override {
@@ -61,13 +147,23 @@ public:
     Float pdf_position(const PositionSample3f &ps, Mask active) const override {
         return m_mesh->pdf_position(ps, active);
     }
+    // Spatially varying area emitters map their texture's uv onto the surface.
+    SurfaceInteraction3f eval_parameterization(const Point2f &uv, uint32_t ray_flags, Mask active) const override {
+        SurfaceInteraction3f si = m_mesh->eval_parameterization(uv, ray_flags, active);
+        si.shape = this;
+        return si;
+    }
 
     // ------------------------------------------------------------------ ray tracing
+    // A hit's triangle travels back through Embree in prim_uv.x, tagged by prim_uv.y (see the
+    // docstring): Embree keeps only t and prim_uv of a user shape.
+    static constexpr float kTriangleInUvTag = -1.f;
+
     template <typename FloatP, typename Ray3fP>
     std::tuple<dr::mask_t<FloatP>, FloatP, Point<FloatP, 2>, dr::uint32_array_t<FloatP>, dr::uint32_array_t<FloatP>>
     ray_intersect_preliminary_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
         using UInt32P = dr::uint32_array_t<FloatP>;
-        Lanes<FloatP> lanes(ray, active);
+        RayLanes<FloatP> lanes(ray, active);
         float t[kLanes], u[kLanes], v[kLanes];
         int32_t prim[kLanes];
         for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
@@ -75,25 +171,25 @@ public:
             m_accel->intersect(packet, bbh::PacketHits{t, u, v, prim});  // inactive lanes: misses
             lanes.scatter_hits(begin, packet.count, t, prim);
         }
-        FloatP t_out = lanes.template result<FloatP>(Lanes<FloatP>::T);
-        FloatP prim_f = lanes.template result<FloatP>(Lanes<FloatP>::PRIM);
+        FloatP t_out = lanes.template result<FloatP>(RayLanes<FloatP>::T);
+        FloatP prim_f = lanes.template result<FloatP>(RayLanes<FloatP>::PRIM);
         dr::mask_t<FloatP> valid = active && (prim_f >= 0.f);
-        return { valid, dr::select(valid, t_out, dr::Infinity<FloatP>),
-                 Point<FloatP, 2>(dr::select(valid, prim_f, 0.f), 0.f), UInt32P((uint32_t) -1),
-                 UInt32P(0) };
+        FloatP tri = dr::select(valid, prim_f, 0.f);
+        return { valid, dr::select(valid, t_out, dr::Infinity<FloatP>), Point<FloatP, 2>(tri, kTriangleInUvTag),
+                 UInt32P((uint32_t) -1), UInt32P(tri) };
     }
 
     template <typename FloatP, typename Ray3fP>
     dr::mask_t<FloatP> ray_test_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
-        Lanes<FloatP> lanes(ray, active);
+        RayLanes<FloatP> lanes(ray, active);
         bool hit[kLanes];
         for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
             bbh::RayPacket packet = lanes.packet(begin);
             m_accel->occluded(packet, hit);
             for (int i = 0; i < packet.count; ++i)
-                lanes.col[Lanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
+                lanes.col[RayLanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
         }
-        return active && (lanes.template result<FloatP>(Lanes<FloatP>::T) > 0.f);
+        return active && (lanes.template result<FloatP>(RayLanes<FloatP>::T) > 0.f);
     }
 
     MI_SHAPE_DEFINE_RAY_INTERSECT_METHODS()
@@ -105,38 +201,137 @@ public:
         if (!m_is_instance && recursion_depth > 0)
             return dr::zeros<SurfaceInteraction3f>();
 
-        // The hit triangle came back as an exact float; its barycentrics are rebuilt from the
-        // ray (Moller-Trumbore's u, v without the range tests: the hit is already decided).
-        UInt32 tri = UInt32(pi.prim_uv.x());
+        // Ours (through Embree): the triangle in prim_uv.x, its barycentrics rebuilt from the
+        // ray (Moller-Trumbore's u, v without the range tests: the hit is already decided),
+        // detached as Embree's are for a mesh: the mesh itself re-intersects the triangle where
+        // the geometry or the ray carry gradients. Mitsuba's form (the projective integrators
+        // build it): the triangle in prim_index, barycentrics in prim_uv.
+        Mask tagged = pi.prim_uv.y() == kTriangleInUvTag;  // never a barycentric
+        UInt32 tri = dr::select(tagged, UInt32(dr::detach(pi.prim_uv.x())), pi.prim_index);
         Vector3u fi = m_mesh->face_indices(tri, active);
-        Point3f p0 = m_mesh->vertex_position(fi[0], active), p1 = m_mesh->vertex_position(fi[1], active),
-                p2 = m_mesh->vertex_position(fi[2], active);
-        Vector3f e1 = p1 - p0, e2 = p2 - p0, pv = dr::cross(ray.d, e2), tv = ray.o - p0,
+        Point3f p0 = dr::detach(m_mesh->vertex_position(fi[0], active)),
+                p1 = dr::detach(m_mesh->vertex_position(fi[1], active)),
+                p2 = dr::detach(m_mesh->vertex_position(fi[2], active));
+        Vector3f d = dr::detach(ray.d);
+        Vector3f e1 = p1 - p0, e2 = p2 - p0, pv = dr::cross(d, e2), tv = dr::detach(ray.o) - p0,
                  qv = dr::cross(tv, e1);
         Float inv_det = dr::rcp(dr::dot(e1, pv));
 
         PreliminaryIntersection3f mesh_pi = pi;
         mesh_pi.prim_index = tri;
-        mesh_pi.prim_uv = Point2f(dr::dot(tv, pv) * inv_det, dr::dot(ray.d, qv) * inv_det);
+        mesh_pi.prim_uv = dr::select(tagged, Point2f(dr::dot(tv, pv) * inv_det, dr::dot(d, qv) * inv_det), pi.prim_uv);
         mesh_pi.shape = m_mesh.get();
         SurfaceInteraction3f si = m_mesh->compute_surface_interaction(ray, mesh_pi, ray_flags, 0, active);
         si.shape = this;  // BSDF, emitter and media are this shape's
         return si;
     }
 
-    // Mesh attributes (vertex colours, ...) are the mesh's.
+    // ------------------------------------------------------------------ attributes
+    // The mesh's attributes (vertex colours, ...) are the mesh's; textures declared on this
+    // shape are this shape's.
     Mask has_attribute(std::string_view name, Mask active) const override {
-        return m_mesh->has_attribute(name, active);
+        return is_mesh_attribute(name) ? m_mesh->has_attribute(name, active) : Base::has_attribute(name, active);
     }
     UnpolarizedSpectrum eval_attribute(std::string_view name, const SurfaceInteraction3f &si,
                                        Mask active) const override {
-        return m_mesh->eval_attribute(name, si, active);
+        return is_mesh_attribute(name) ? m_mesh->eval_attribute(name, si, active)
+                                       : Base::eval_attribute(name, si, active);
     }
     Float eval_attribute_1(std::string_view name, const SurfaceInteraction3f &si, Mask active) const override {
-        return m_mesh->eval_attribute_1(name, si, active);
+        return is_mesh_attribute(name) ? m_mesh->eval_attribute_1(name, si, active)
+                                       : Base::eval_attribute_1(name, si, active);
     }
     Color3f eval_attribute_3(std::string_view name, const SurfaceInteraction3f &si, Mask active) const override {
-        return m_mesh->eval_attribute_3(name, si, active);
+        return is_mesh_attribute(name) ? m_mesh->eval_attribute_3(name, si, active)
+                                       : Base::eval_attribute_3(name, si, active);
+    }
+    void remove_attribute(std::string_view name) override {
+        if (is_mesh_attribute(name)) {
+            m_mesh->remove_attribute(name);
+            m_attribute_sizes.erase(std::string(name));
+        } else {
+            Base::remove_attribute(name);
+        }
+    }
+
+    // ------------------------------------------------------------------ silhouettes
+    // The projective integrators sample and project the mesh's silhouette; every sample names
+    // this shape, whose BSDF, emitter and sampling weight the integrators then read.
+    SilhouetteSample3f sample_silhouette(const Point3f &sample, uint32_t flags, Mask active) const override {
+        return ours(m_mesh->sample_silhouette(sample, flags, active));
+    }
+    Point3f invert_silhouette_sample(const SilhouetteSample3f &ss, Mask active) const override {
+        return m_mesh->invert_silhouette_sample(ss, active);
+    }
+    Point3f differential_motion(const SurfaceInteraction3f &si, Mask active) const override {
+        return m_mesh->differential_motion(si, active);
+    }
+    SilhouetteSample3f primitive_silhouette_projection(const Point3f &viewpoint, const SurfaceInteraction3f &si,
+                                                       uint32_t flags, Float sample, Mask active) const override {
+        return ours(m_mesh->primitive_silhouette_projection(viewpoint, si, flags, sample, active));
+    }
+    std::tuple<DynamicBuffer<UInt32>, DynamicBuffer<Float>>
+    precompute_silhouette(const ScalarPoint3f &viewpoint) const override {
+        return m_mesh->precompute_silhouette(viewpoint);
+    }
+    SilhouetteSample3f sample_precomputed_silhouette(const Point3f &viewpoint, Index sample1, Float sample2,
+                                                     Mask active) const override {
+        return ours(m_mesh->sample_precomputed_silhouette(viewpoint, sample1, sample2, active));
+    }
+    bool parameters_grad_enabled() const override { return m_mesh->parameters_grad_enabled(); }
+
+    // The mesh's silhouette sampling reads its BSDF's flags: it keeps this shape's BSDF.
+    void set_bsdf(BSDF *bsdf) override {
+        Base::set_bsdf(bsdf);
+        m_mesh->set_bsdf(bsdf);
+    }
+
+    // ------------------------------------------------------------------ parameters
+    void traverse(TraversalCallback *cb) override {
+        Base::traverse(cb);
+        MeshParameters forward(cb);
+        m_mesh->traverse(&forward);
+    }
+
+    // Edits of the mesh's keys go to the mesh (its box, normals, area distribution, silhouette
+    // tables; a rectangle's to_world moves its vertices), then the tree follows the geometry:
+    // refitted for new positions, rebuilt for new faces (or when the refit's cost grew past
+    // rebuild_threshold). Marked dirty, the shape is then given to Embree again by the scene,
+    // with its new box. Sizes and face indices are checked first: the mesh would read past its
+    // buffers.
+    void parameters_changed(const std::vector<std::string> &keys = {}) override {
+        const std::vector<std::string> names = mesh_parameter_names();
+        std::vector<std::string> mesh_keys;
+        for (const std::string &key : keys)
+            if (std::find(names.begin(), names.end(), key) != names.end())
+                mesh_keys.push_back(key);
+        if (keys.empty() || !mesh_keys.empty()) {
+            auto edited = [&](std::string_view name) {
+                return keys.empty() || std::find(mesh_keys.begin(), mesh_keys.end(), name) != mesh_keys.end();
+            };
+            // Any key but the shading buffers may move vertices (to_world of a rectangle, ...).
+            std::string geometry_key;
+            for (const std::string &key : keys.empty() ? names : mesh_keys)
+                if (key != "vertex_normals" && key != "vertex_texcoords" && !is_mesh_attribute(key) &&
+                    (geometry_key.empty() || key == "vertex_positions"))
+                    geometry_key = key;
+            check_buffer_sizes(keys.empty() ? names : mesh_keys);
+            if (edited("faces")) {
+                const HostMesh host = host_mesh();
+                checked("faces", [&] { bbh::check_faces(host.faces.data(), host.face_count(), host.vertex_count()); });
+            }
+            m_mesh->parameters_changed(mesh_keys);
+            if (!geometry_key.empty()) {
+                const HostMesh host = host_mesh();
+                checked(geometry_key, [&] {
+                    m_last_update = m_accel->update(host.vertices.data(), host.vertex_count(), host.faces.data(),
+                                                    host.face_count(), edited("faces"));
+                });
+                mark_dirty();
+            }
+            record_attribute_sizes();
+        }
+        Base::parameters_changed(keys);
     }
 
     std::string to_string() const override {
@@ -146,7 +341,9 @@ public:
             << "  builder = \"" << m_params.builder << "\", traversal = \"" << m_params.traversal
             << "\", robust = " << (m_params.robust ? "true" : "false") << "," << std::endl
             << "  nodes = " << m_accel->node_count() << ", depth = " << m_accel->depth()
-            << ", memory = " << m_accel->memory_bytes() << " bytes" << std::endl
+            << ", memory = " << m_accel->memory_bytes() << " bytes," << std::endl
+            << "  last update = " << (m_last_update.seconds == 0.0 ? "none" : m_last_update.rebuilt ? "rebuilt" : "refitted")
+            << ", SAH cost = " << m_accel->sah_cost() << std::endl
             << "]";
         return oss.str();
     }
@@ -162,80 +359,120 @@ public:
     }
 
     MI_DECLARE_CLASS(BBHShape)
+    MI_TRAVERSE_CB(Base, m_mesh)
 
 private:
     static constexpr int kLanes = bbh::RayPacket::kMaxLanes;
 
-    // Rays of one call as host arrays: a packet's lanes or one scalar ray (on the stack: Embree
-    // calls this for every packet), or, for direct JIT calls outside Embree, a whole evaluated
-    // wavefront copied to the host and back.
-    template <typename FloatP> struct Lanes {
-        static constexpr bool Jit = dr::is_jit_v<FloatP>;
-        static constexpr size_t Fixed = Jit ? 1 : (dr::is_array_v<FloatP> ? dr::size_v<FloatP> : 1);
-        enum Column { OX, OY, OZ, DX, DY, DZ, TMAX, T, PRIM, ACTIVE, kColumns };
-        size_t size = 0;
-        float fixed[kColumns][Fixed];
-        std::vector<float> heap;
-        float *col[kColumns];
-        uint8_t active_lane[kLanes];
+    SilhouetteSample3f ours(SilhouetteSample3f ss) const {
+        ss.shape = this;
+        return ss;
+    }
 
-        template <typename Ray3fP> Lanes(const Ray3fP &ray, const dr::mask_t<FloatP> &mask) {
-            if constexpr (Jit) {
-                size = std::max({ dr::width(ray.o.x()), dr::width(ray.d.x()), dr::width(mask) });
-                dr::eval(ray, mask);
-                heap.assign(kColumns * size, 0.f);
-                for (int c = 0; c < kColumns; ++c) col[c] = heap.data() + c * size;
-            } else {
-                size = Fixed;
-                for (int c = 0; c < kColumns; ++c) col[c] = fixed[c];
-            }
-            copy(OX, ray.o.x()); copy(OY, ray.o.y()); copy(OZ, ray.o.z());
-            copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
-            copy(TMAX, ray.maxt);
-            copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
-            // T and PRIM need no initial values: every lane is written (misses included).
-        }
-
-        template <typename V> void copy(Column c, const V &src) {
-            float *dst = col[c];
-            if constexpr (dr::is_jit_v<V>) {
-                if (dr::width(src) == size) dr::store(dst, src);
-                else std::fill(dst, dst + size, dr::slice(src, 0));  // a broadcast literal
-            } else if constexpr (dr::is_array_v<V>) {
-                dr::store(dst, src);  // one vector store per column of an Embree packet
-            } else {
-                dst[0] = src;
-            }
-        }
-
-        bbh::RayPacket packet(size_t begin) {
-            bbh::RayPacket p;
-            p.count = int(std::min<size_t>(kLanes, size - begin));
-            p.ox = col[OX] + begin; p.oy = col[OY] + begin; p.oz = col[OZ] + begin;
-            p.dx = col[DX] + begin; p.dy = col[DY] + begin; p.dz = col[DZ] + begin;
-            p.tmax = col[TMAX] + begin;
-            for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f ? 1 : 0;
-            p.active = active_lane;
-            return p;
-        }
-
-        void scatter_hits(size_t begin, int count, const float *hit_t, const int32_t *hit_prim) {
-            for (int i = 0; i < count; ++i) {
-                col[T][begin + i] = hit_t[i];
-                col[PRIM][begin + i] = float(hit_prim[i]);
-            }
-        }
-
-        template <typename Out> Out result(Column c) const {
-            const float *values = col[c];
-            if constexpr (dr::is_jit_v<Out>)
-                return dr::load<Out>(values, size);
-            else if constexpr (dr::is_array_v<Out>)
-                return dr::load<Out>(values);
-            else
-                return values[0];
-        }
+    // The mesh's buffers in host memory, as the core takes them.
+    struct HostMesh {
+        std::vector<float> vertices;
+        std::vector<uint32_t> faces;
+        size_t vertex_count() const { return vertices.size() / 3; }
+        size_t face_count() const { return faces.size() / 3; }
     };
+    HostMesh host_mesh() const {
+        HostMesh h;
+        const auto &positions = m_mesh->vertex_positions_buffer();
+        const auto &faces = m_mesh->faces_buffer();
+        h.vertices.resize(dr::width(positions) / 3 * 3);
+        h.faces.resize(dr::width(faces) / 3 * 3);
+        if (!h.vertices.empty()) dr::store(h.vertices.data(), dr::detach(positions));
+        if (!h.faces.empty()) dr::store(h.faces.data(), faces);
+        return h;
+    }
+
+    // Runs f, giving a core error (a bad vertex or face) the key the user edited.
+    template <typename F> void checked(std::string_view key, F &&f) const {
+        try {
+            f();
+        } catch (const std::invalid_argument &e) {
+            Throw("%s: %s", key_name(key), e.what());
+        }
+    }
+
+    std::string key_name(std::string_view name) const {
+        return "bbh shape \"" + std::string(this->id()) + "\": " + std::string(this->id()) + "." + std::string(name);
+    }
+
+    // Every name Mesh::traverse puts (MeshParameters without a callback only lists them).
+    std::vector<std::string> mesh_parameter_names() const {
+        MeshParameters names;
+        const_cast<Mesh *>(m_mesh.get())->traverse(&names);
+        return names.names();
+    }
+    static bool is_standard_buffer(std::string_view name) {
+        return name == "faces" || name == "vertex_positions" || name == "vertex_normals" || name == "vertex_texcoords";
+    }
+    bool is_mesh_attribute(std::string_view name) const { return m_attribute_sizes.count(std::string(name)) != 0; }
+
+    // Values per vertex (or per face) of each mesh attribute (vertex_* and face_* buffers beside
+    // the standard ones), to check the length of an edit.
+    void record_attribute_sizes() {
+        m_attribute_sizes.clear();
+        for (const std::string &name : mesh_parameter_names()) {
+            const bool attribute = name.rfind("vertex_", 0) == 0 || name.rfind("face_", 0) == 0;
+            if (!attribute || is_standard_buffer(name)) continue;
+            const bool per_face = name.rfind("face_", 0) == 0;
+            const size_t count = per_face ? m_mesh->face_count() : m_mesh->vertex_count();
+            const size_t size = dr::width(m_mesh->attribute_buffer(name));
+            m_attribute_sizes[name] = { count ? size / count : 0, per_face };
+        }
+    }
+
+    // A wrong length would make the mesh read past its buffers, or reset them silently.
+    void check_buffer_sizes(const std::vector<std::string> &keys) {
+        const size_t positions = dr::width(m_mesh->vertex_positions_buffer()), vertices = positions / 3;
+        for (const std::string &key : keys) {
+            size_t size = 0, per = 0, count = vertices;
+            bool may_be_empty = false;
+            if (key == "vertex_positions") {
+                size = positions; per = 3; count = 0;
+            } else if (key == "faces") {
+                size = dr::width(m_mesh->faces_buffer()); per = 3; count = 0;
+            } else if (key == "vertex_normals") {
+                size = dr::width(m_mesh->vertex_normals_buffer()); per = 3; may_be_empty = true;
+            } else if (key == "vertex_texcoords") {
+                size = dr::width(m_mesh->vertex_texcoords_buffer()); per = 2; may_be_empty = true;
+            } else if (auto it = m_attribute_sizes.find(key); it != m_attribute_sizes.end()) {
+                size = dr::width(m_mesh->attribute_buffer(key));
+                per = it->second.per_element;
+                if (it->second.per_face) count = dr::width(m_mesh->faces_buffer()) / 3;
+            } else {
+                continue;
+            }
+            if (count == 0) {  // positions and faces: whole records
+                if (size % per != 0)
+                    Throw("%s: %zu values, not a multiple of %zu", key_name(key), size, per);
+            } else if (!(may_be_empty && size == 0) && size != per * count) {
+                const bool per_vertex = count == vertices;
+                Throw("%s: %zu values, expected %zu (%zu per %s, %zu %s)", key_name(key), size, per * count, per,
+                      per_vertex ? "vertex" : "face", count, per_vertex ? "vertices" : "faces");
+            }
+        }
+    }
+
+    static bbh::MeshAccelParams accel_params(const Properties &props) {
+        bbh::MeshAccelParams p;
+        p.builder = props.get<std::string>("builder", p.builder);
+        p.traversal = props.get<std::string>("traversal", p.traversal);
+        if (props.has_property("leaf_size")) {
+            const int64_t leaf = props.get<int64_t>("leaf_size");
+            if (leaf < 1 || leaf > bbh::MeshAccelParams::kMaxLeafSize)
+                Throw("bbh shape: leaf_size must be between 1 and %lld, got %lld",
+                      (long long) bbh::MeshAccelParams::kMaxLeafSize, (long long) leaf);
+            p.leaf_size = leaf;
+        }
+        p.robust = props.get<bool>("robust", p.robust);
+        p.counters = props.get<bool>("counters", p.counters);
+        p.rebuild_threshold = props.get<ScalarFloat>("rebuild_threshold", (ScalarFloat) p.rebuild_threshold);
+        return p;
+    }
 
     // The mesh: a nested mesh child, or `filename` loaded by Mitsuba's own loaders with this
     // shape's to_world, face_normals and flip_normals.
@@ -305,26 +542,19 @@ private:
             m_interior_medium = const_cast<Medium *>(m_mesh->interior_medium());
         if (!m_exterior_medium && m_mesh->exterior_medium())
             m_exterior_medium = const_cast<Medium *>(m_mesh->exterior_medium());
+        m_mesh->set_bsdf(m_bsdf.get());  // its silhouette tables read the BSDF's flags
     }
 
-    void build_accel() {
-        std::vector<float> vertices(3 * m_mesh->vertex_count());
-        std::vector<uint32_t> faces(3 * m_mesh->face_count());
-        if (!faces.empty()) {
-            dr::store(vertices.data(), m_mesh->vertex_positions_buffer());
-            dr::store(faces.data(), m_mesh->faces_buffer());
-        }
-        try {
-            m_accel = std::make_unique<bbh::MeshAccel>(vertices.data(), m_mesh->vertex_count(), faces.data(),
-                                                       m_mesh->face_count(), m_params);
-        } catch (const std::invalid_argument &e) {
-            Throw("bbh shape \"%s\": %s", m_mesh->id(), e.what());
-        }
-    }
+    struct AttributeSize {
+        size_t per_element;
+        bool per_face;
+    };
 
     ref<Mesh> m_mesh;
     bbh::MeshAccelParams m_params;
     std::unique_ptr<bbh::MeshAccel> m_accel;
+    bbh::MeshAccelUpdate m_last_update;
+    std::unordered_map<std::string, AttributeSize> m_attribute_sizes;  // the mesh's attributes
 };
 
 // Registered for the CPU variants only. Mitsuba's OptiX pipeline builds hit programs for its

@@ -26,7 +26,7 @@ from ..names import ACCELS, BUILDERS, INTEGRATORS as BBH_INTEGRATORS, SCENE_BUIL
 from ..names import TWINS, check_name
 from .scene_load import load_scene_edited
 from ..params import parse_bool
-from .scene_parts import scene_pieces
+from .scene_parts import BBH_SHAPE_CLASS, scene_pieces
 from .shape_plugin import available as plugin_available, supports_variant
 from .variants import use_variant
 
@@ -387,7 +387,7 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
     if accel != "bbh":
         parts["mesh BBH"] = "left out: accel=mitsuba (Mitsuba's own meshes and Embree)"
     elif edits.wrapped:
-        tris = sum(int(s.effective_primitive_count()) for s in scene.shapes() if s.class_name() == "BBHShape")
+        tris = sum(int(s.effective_primitive_count()) for s in scene.shapes() if s.class_name() == BBH_SHAPE_CLASS)
         parts["mesh BBH"] = (f"used: {len(edits.wrapped)} bbh shapes wrapping {edits.mesh_count} meshes "
                              f"({tris} triangles), builder {builder}, traversal {traversal}")
     else:

@@ -22,7 +22,7 @@ MESH_PLUGINS = frozenset({"ply", "obj", "serialized", "rectangle", "cube"})
 # Embree's own triangles (a callback per tiny shape costs more than it saves).
 MERGEABLE_PLUGINS = frozenset({"rectangle", "cube"})
 # The bbh shape's own parameters (plugin/mitsuba_cpp/bbh_shape.cpp).
-BBH_SHAPE_PARAMS = ("builder", "traversal", "leaf_size", "robust", "counters")
+BBH_SHAPE_PARAMS = ("builder", "traversal", "leaf_size", "robust", "counters", "rebuild_threshold")
 
 
 @dataclass

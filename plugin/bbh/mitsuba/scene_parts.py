@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 
 # Mitsuba shape classes that hold other shapes; the BBH sees world-space triangles only.
 _INSTANCING_CLASSES = ("Instance", "ShapeGroup")
+# A scene's own bbh shapes report is_mesh() (so that Mitsuba's projective integrators treat
+# them as meshes) but have no mesh buffers: they are traced by their own routine, as analytic
+# shapes are.
+BBH_SHAPE_CLASS = "BBHShape"
 
 
 @dataclass
@@ -44,7 +48,7 @@ def scene_pieces(scene) -> ScenePieces:
             if getattr(shape, f"{side}_medium")() is not None:
                 raise ValueError(f"shape {label}: participating media ({side} medium) are not supported by the "
                                  "BBH integrators (surfaces only); remove the medium or use Mitsuba's volpath")
-        if shape.is_mesh():
+        if shape.is_mesh() and shape.class_name() != BBH_SHAPE_CLASS:
             pieces.meshes.append((index, shape))
             pieces.triangle_count += shape.face_count()
         else:
