@@ -78,10 +78,11 @@ class BBH:
         layout built so far. Returns its seconds. Hits are exact for the new positions, but a
         tree refitted far from the positions it was built for traces slower: compare
         sah_cost() before and after, and build a new BBH when it has grown much."""
-        v, _ = as_mesh_arrays(vertices, self.faces)
-        if v.shape != self.vertices.shape:
+        shape = np.shape(vertices)
+        if shape != self.vertices.shape:
             raise ValueError(f"refit needs the same vertex count: the tree was built over {len(self.vertices)} "
-                             f"vertices, got {len(v)} (build a new BBH for another mesh)")
+                             f"vertices, got an array of shape {shape} (build a new BBH for another mesh)")
+        v, _ = as_mesh_arrays(vertices, self.faces)
         self.vertices = np.array(v, copy=True)
         return float(self._tree.refit(self.vertices, self.faces))
 

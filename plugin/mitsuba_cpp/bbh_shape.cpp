@@ -396,8 +396,10 @@ private:
         }
     }
 
+    // The key as mi.traverse lists it: the shape's id, a dot, the mesh's parameter.
     std::string key_name(std::string_view name) const {
-        return "bbh shape \"" + std::string(this->id()) + "\": " + std::string(this->id()) + "." + std::string(name);
+        const std::string id(this->id());
+        return id.empty() ? std::string(name) : id + "." + std::string(name);
     }
 
     // Every name Mesh::traverse puts (MeshParameters without a callback only lists them).

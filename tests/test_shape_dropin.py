@@ -1,0 +1,357 @@
+"""The bbh shape as a drop-in for the mesh it wraps: the same mi.traverse keys, edits traced as
+the mesh's are (moved, new faces, dropped faces, a moved area light), refits that give a rebuilt
+tree's hits, bad edits refused naming the key, geometry gradients that match the mesh's at the
+same seed (forward and reverse, RayFlags included), and every integrator the wheel ships."""
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import bbh
+import bbh.mitsuba  # noqa: F401  (makes the plugin loadable)
+import drjit as dr
+import mitsuba as mi
+
+SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
+SUZANNE = str(SCENES_DIR / "meshes" / "suzanne.obj")
+SKY = str(SCENES_DIR / "assets" / "sky.exr")
+MEAN_REL_MAX = 1e-4  # same seed, same scene: the tracer is the only difference
+mi.set_log_level(mi.LogLevel.Error)
+T = mi.ScalarTransform4f
+
+
+@pytest.fixture(autouse=True)
+def llvm():
+    mi.set_variant("llvm_ad_rgb")
+    yield
+    mi.set_variant("llvm_ad_rgb")
+
+
+def _scene(kind: str, integrator=None, res=16, spp=8, textured_light=False, **bbh_params):
+    """Suzanne under a rectangular area light and a point light, as meshes or as bbh shapes.
+    The point light comes first: Mitsuba's loader moves meshes behind the other children, and
+    with this order both scenes list their emitters alike (same seed, same samples)."""
+    def shape(mesh, **extra):
+        return {"type": "bbh", "mesh": mesh, **bbh_params, **extra} if kind == "bbh" else dict(mesh, **extra)
+
+    radiance = {"type": "bitmap", "filename": SKY} if textured_light else {"type": "rgb", "value": 4.0}
+    return mi.load_dict({
+        "type": "scene",
+        "integrator": integrator or {"type": "path"},
+        "point": {"type": "point", "position": [2, 2, 3], "intensity": 5},
+        "sensor": {"type": "perspective", "fov": 40,
+                   "to_world": T().look_at(origin=[0, 0.5, 4], target=[0, 0, 0], up=[0, 1, 0]),
+                   "film": {"type": "hdrfilm", "width": res, "height": res, "rfilter": {"type": "box"},
+                            "sample_border": True},
+                   "sampler": {"type": "independent", "sample_count": spp}},
+        "obj": shape({"type": "obj", "filename": SUZANNE},
+                     bsdf={"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.4, 0.3]}}),
+        "light": shape({"type": "rectangle", "to_world": T().translate([0, 2.5, 0]).rotate([1, 0, 0], 90).scale(0.8)},
+                       emitter={"type": "area", "radiance": radiance}),
+    })
+
+
+def _mean_rel(a, b) -> float:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    return float(np.abs(a - b).sum() / max(np.abs(b).sum(), 1e-30))
+
+
+def _render(scene, seed=3, **kw):
+    return np.array(mi.render(scene, seed=seed, **kw))
+
+
+def _bbh_shape(scene, sid="obj"):
+    return next(s for s in scene.shapes() if s.id() == sid)
+
+
+# ---------------------------------------------------------------------------------- keys
+
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+def test_traverse_lists_the_meshes_keys_with_their_flags(variant):
+    mi.set_variant(variant)
+    ours, theirs = mi.traverse(_scene("bbh")), mi.traverse(_scene("mesh"))
+    assert sorted(ours.keys()) == sorted(theirs.keys())
+    for key in ("obj.vertex_positions", "obj.faces", "obj.vertex_normals", "obj.vertex_texcoords", "light.to_world"):
+        assert key in ours.keys()
+    for key in theirs.keys():
+        assert ours.flags(key) == theirs.flags(key), key
+        assert type(ours[key]) is type(theirs[key]), key
+    assert np.array_equal(np.array(ours["obj.vertex_positions"]), np.array(theirs["obj.vertex_positions"]))
+
+
+def test_mesh_attributes_are_listed_and_edited():
+    mesh = mi.load_dict({"type": "obj", "filename": SUZANNE})
+    n = mesh.vertex_count()
+    mesh.add_attribute("vertex_color", 3, np.linspace(0, 1, 3 * n, dtype=np.float32).tolist())
+    shape = mi.load_dict({"type": "bbh", "m": mesh})
+    params = mi.traverse(shape)
+    assert "vertex_color" in params.keys()
+    params["vertex_color"] = mi.Float(np.full(3 * n, 0.25, np.float32))
+    params.update()
+    si = dr.zeros(mi.SurfaceInteraction3f, 4)
+    si.prim_index, si.uv, si.shape = mi.UInt32([0, 1, 2, 3]), mi.Point2f(0.2, 0.3), mi.ShapePtr(shape)
+    assert np.allclose(np.array(shape.eval_attribute_3("vertex_color", si)), 0.25)
+    assert bool(dr.all(shape.has_attribute("vertex_color")))
+
+
+# ---------------------------------------------------------------------------------- edits
+
+def _edit_move(params):
+    p = dr.unravel(mi.Point3f, params["obj.vertex_positions"])
+    params["obj.vertex_positions"] = dr.ravel(p * 0.8 + mi.Vector3f(0.3, -0.1, 0.2))
+
+
+def _edit_light(params):  # the rectangle's own parameter moves its vertices and its area
+    params["light.to_world"] = T().translate([0.5, 2.0, 0.3]).rotate([1, 0, 0], 80).scale(1.6)
+
+
+def _faces(params) -> np.ndarray:
+    return np.array(params["obj.faces"]).reshape(-1, 3)
+
+
+def _edit_flip_half(params):
+    """New faces of the same count (half of them wound the other way), with the vertices moved
+    too: Mitsuba's own mesh hands Embree new faces only with new positions (a faces-only edit
+    keeps tracing the old ones there, while the bbh shape traces the new ones)."""
+    f = _faces(params)
+    f[::2] = f[::2, ::-1]
+    params["obj.faces"] = mi.UInt32(f.ravel())
+    _edit_move(params)
+
+
+def _edit_drop(params):  # fewer faces
+    params["obj.faces"] = mi.UInt32(_faces(params)[: len(_faces(params)) // 3].ravel())
+
+
+@pytest.mark.parametrize("edit, update", [(_edit_move, "refitted"), (_edit_light, "refitted"),
+                                          (_edit_flip_half, "rebuilt"), (_edit_drop, "rebuilt")])
+def test_edits_are_traced_as_on_the_mesh(edit, update):
+    scenes = {kind: _scene(kind, res=24) for kind in ("bbh", "mesh")}
+    before = _render(scenes["bbh"])
+    for scene in scenes.values():
+        params = mi.traverse(scene)
+        edit(params)
+        params.update()
+    ours, theirs = _render(scenes["bbh"]), _render(scenes["mesh"])
+    assert _mean_rel(ours, theirs) <= MEAN_REL_MAX
+    assert _mean_rel(before, theirs) > 100 * MEAN_REL_MAX  # the edit shows
+    sid = "light" if edit is _edit_light else "obj"
+    assert f"last update = {update}" in str(_bbh_shape(scenes["bbh"], sid))
+    assert np.allclose(np.array(scenes["bbh"].bbox().min), np.array(scenes["mesh"].bbox().min))
+    assert np.allclose(np.array(scenes["bbh"].bbox().max), np.array(scenes["mesh"].bbox().max))
+
+
+def test_area_light_follows_its_edit():
+    """The emitter samples the moved surface: its area and the light it sends change as the mesh's."""
+    scenes = {kind: _scene(kind, {"type": "direct"}) for kind in ("bbh", "mesh")}
+    areas = []
+    for scene in scenes.values():
+        params = mi.traverse(scene)
+        _edit_light(params)
+        params.update()
+        areas.append(float(dr.slice(_bbh_shape(scene, "light").surface_area())))
+    assert areas[0] == pytest.approx(areas[1]) and areas[0] == pytest.approx(4 * 0.8**2 * 1.6**2 / 0.8**2, rel=1e-5)
+    assert _mean_rel(_render(scenes["bbh"]), _render(scenes["mesh"])) <= MEAN_REL_MAX
+
+
+def test_rebuild_threshold_decides_between_refit_and_rebuild():
+    def moved(threshold):
+        scene = _scene("bbh", rebuild_threshold=threshold)
+        params = mi.traverse(scene)
+        p = np.array(params["obj.vertex_positions"]).reshape(-1, 3)
+        noisy = p + np.random.default_rng(4).normal(0, 0.05, p.shape).astype(np.float32)  # boxes grow
+        params["obj.vertex_positions"] = mi.Float(noisy.ravel())
+        params.update()
+        return str(_bbh_shape(scene))
+    assert "last update = rebuilt" in moved(1.0)
+    assert "last update = refitted" in moved(1e6)
+
+
+@pytest.mark.parametrize("key, value, message", [
+    ("obj.vertex_positions", lambda p: np.where(np.arange(p.size) == 10, np.nan, p), r"obj\.vertex_positions: vertex 3 is not finite"),
+    ("obj.vertex_positions", lambda p: p[:-1], r"obj\.vertex_positions: \d+ values, not a multiple of 3"),
+    ("obj.faces", lambda f: np.where(np.arange(f.size) == 7, 10**6, f), r"obj\.faces: face 2 refers to vertex 1000000"),
+    ("obj.faces", lambda f: f[:-2], r"obj\.faces: \d+ values, not a multiple of 3"),
+    ("obj.vertex_normals", lambda n: n[:-3], r"obj\.vertex_normals: \d+ values, expected \d+ \(3 per vertex"),
+    ("obj.vertex_texcoords", lambda t: t[:-2], r"obj\.vertex_texcoords: \d+ values, expected \d+ \(2 per vertex"),
+])
+def test_bad_edits_name_the_key_and_a_good_edit_recovers(key, value, message):
+    scene = _scene("bbh")
+    params = mi.traverse(scene)
+    original = np.array(params[key])
+    array_type = type(params[key])
+    params[key] = array_type(value(original))
+    with pytest.raises(RuntimeError, match=message):
+        params.update()
+    params = mi.traverse(scene)
+    params[key] = array_type(original)
+    params.update()
+    assert np.isfinite(_render(scene)).all()
+
+
+# ---------------------------------------------------------------------------------- refit (core)
+
+def test_refit_gives_the_hits_of_a_tree_built_for_the_new_positions():
+    v, f = bbh.named_mesh("bunny")
+    o, d = bbh.article_rays(v, 60_000, seed=2)
+    rng = np.random.default_rng(5)
+    moved = (v * np.float32(1.7) + rng.normal(0, 0.002, v.shape).astype(np.float32) + np.float32(3.0)).astype(np.float32)
+    o_moved = (o * np.float32(1.7) + np.float32(3.0)).astype(np.float32)
+    refs = {robust: bbh.brute_force(moved, f, o_moved[:400], d[:400], robust=robust) for robust in (False, True)}
+    for traversal in ("wide8", "wide", "dirheur", "baseline"):
+        for robust in (False, True):
+            refitted = bbh.BBH(v, f, builder="sah")
+            refitted.trace(o[:8], d[:8], traversal=traversal)  # builds the wide layout before the refit
+            built_cost = refitted.sah_cost(traversal)
+            refitted.refit(moved)
+            assert refitted.sah_cost(traversal) > built_cost  # the noise grew the boxes
+            fresh = bbh.BBH(moved, f, builder="sah")
+            a = refitted.trace(o_moved, d, traversal=traversal, robust=robust)
+            b = fresh.trace(o_moved, d, traversal=traversal, robust=robust)
+            if traversal == "wide8":  # ties go to the lower triangle: the tree's shape cannot show
+                assert np.array_equal(a.prim, b.prim) and np.array_equal(a.t, b.t)
+                assert np.array_equal(a.u, b.u) and np.array_equal(a.v, b.v)
+            else:
+                assert np.mean((a.prim == b.prim) & (a.t == b.t)) > 0.9999, (traversal, robust)
+            assert np.mean(a.prim[:400] == refs[robust].prim) >= 0.995, (traversal, robust)
+            # Back to the positions it was built for: the very tree that was built.
+            refitted.refit(v)
+            assert refitted.sah_cost(traversal) == pytest.approx(built_cost, rel=1e-6)
+
+
+def test_refit_checks_its_input():
+    v, f = bbh.icosahedron()
+    bvh = bbh.BBH(v, f)
+    with pytest.raises(ValueError, match="same vertex count"):
+        bvh.refit(v[:-1])
+    bad = v.copy()
+    bad[3, 1] = np.nan
+    with pytest.raises(ValueError, match="vertex 3 is not finite"):
+        bvh.refit(bad)
+
+
+# ---------------------------------------------------------------------------------- gradients
+
+def _translated(kind, integrator, mode, seed=0):
+    """d(image)/d(theta) (forward) or d(mean)/d(theta) (reverse) for Suzanne moved along x.
+    Without guiding: the octree's projections cost minutes here, and the same for both shapes."""
+    scene = _scene(kind, {"type": integrator, "guiding": "none"}, res=16, spp=8)
+    params = mi.traverse(scene)
+    p0 = dr.unravel(mi.Point3f, params["obj.vertex_positions"])
+    theta = mi.Float(0.0)
+    dr.enable_grad(theta)
+    params["obj.vertex_positions"] = dr.ravel(p0 + mi.Vector3f(1, 0, 0) * theta)
+    params.update()
+    image = mi.render(scene, params, seed=seed)
+    if mode == "forward":
+        dr.forward(theta)
+        return np.array(dr.grad(image)).ravel()
+    dr.backward(dr.mean(image, axis=None))
+    return np.array(dr.grad(theta))
+
+
+def _agreement(a, b):
+    return np.corrcoef(a, b)[0, 1], np.linalg.norm(a - b) / np.linalg.norm(b)
+
+
+@pytest.mark.parametrize("integrator", ["direct_projective", "prb_projective"])
+def test_geometry_gradients_match_the_mesh(integrator):
+    ours, theirs = _translated("bbh", integrator, "forward"), _translated("mesh", integrator, "forward")
+    assert np.abs(theirs).max() > 0
+    corr, rel_l2 = _agreement(ours, theirs)
+    assert corr >= 0.98 and rel_l2 <= 0.1
+    g_ours, g_theirs = _translated("bbh", integrator, "reverse"), _translated("mesh", integrator, "reverse")
+    assert abs(g_theirs) > 0 and abs(g_ours - g_theirs) <= 0.1 * abs(g_theirs)
+
+
+@pytest.mark.parametrize("integrator", ["prb", "prbvolpath"])
+def test_interior_gradients_match_the_mesh(integrator):
+    """Reverse mode, per vertex: d(mean image)/d(vertex_positions). Moving vertices turns the
+    normals and moves the shading points, the interior terms prb and prbvolpath differentiate."""
+    def grad(kind):
+        scene = _scene(kind, {"type": integrator}, res=16, spp=8)
+        params = mi.traverse(scene)
+        dr.enable_grad(params["obj.vertex_positions"])
+        params.update()
+        image = mi.render(scene, params, seed=1)
+        dr.backward(dr.mean(image, axis=None))
+        return np.array(dr.grad(params["obj.vertex_positions"])).ravel()
+    ours, theirs = grad("bbh"), grad("mesh")
+    assert np.abs(theirs).max() > 0
+    corr, rel_l2 = _agreement(ours, theirs)
+    assert corr >= 0.98 and rel_l2 <= 0.1
+
+
+@pytest.mark.parametrize("flags", [mi.RayFlags.All, mi.RayFlags.All | mi.RayFlags.FollowShape,
+                                   mi.RayFlags.All | mi.RayFlags.DetachShape])
+def test_ray_flags_act_as_on_the_mesh(flags):
+    """d t, d p and d uv of rays hitting Suzanne as it moves: the same for the mesh and the bbh shape."""
+    out = []
+    for kind in ("bbh", "mesh"):
+        scene = _scene(kind)
+        params = mi.traverse(scene)
+        p0 = dr.unravel(mi.Point3f, params["obj.vertex_positions"])
+        theta = mi.Float(0.0)
+        dr.enable_grad(theta)
+        params["obj.vertex_positions"] = dr.ravel(p0 + mi.Vector3f(0.3, 0, 1) * theta)
+        params.update()
+        x, y = np.meshgrid(np.linspace(-0.4, 0.4, 6), np.linspace(-0.4, 0.4, 6))
+        ray = mi.Ray3f(mi.Point3f(mi.Float(x.ravel()), mi.Float(y.ravel()), 3.0), mi.Vector3f(0, 0, -1))
+        si = scene.ray_intersect(ray, flags, False)
+        dr.set_grad(theta, 1.0)
+        grads = dr.forward_to(si.t, si.p, si.uv, flags=dr.ADFlag.Default | dr.ADFlag.AllowNoGrad)
+        out.append([np.array(g) for g in grads] + [np.array(si.is_valid())])
+    assert out[1][3].sum() > 10 and np.array_equal(out[0][3], out[1][3])
+    for ours, theirs in zip(out[0][:3], out[1][:3]):
+        assert np.allclose(ours, theirs, atol=1e-4)
+    moving = np.abs(out[1][1]).max()  # the point follows the shape unless it is detached
+    assert moving == 0 if flags & mi.RayFlags.DetachShape else moving > 0.5
+
+
+def test_raw_preliminary_hits_carry_the_triangle_and_both_forms_give_one_interaction():
+    scene, mesh_scene = _scene("bbh"), _scene("mesh")
+    ray = mi.Ray3f(mi.Point3f(0.05, 0.1, 3.0), mi.Vector3f(0, 0, -1))
+    pi = scene.ray_intersect_preliminary(ray)
+    assert bool(dr.all(pi.is_valid())) and float(dr.slice(pi.prim_uv.y)) == -1.0
+    si = pi.compute_surface_interaction(ray)
+    # Mitsuba's form, as the projective integrators build it: the triangle and its barycentrics
+    # (here Embree's, from the same mesh as a plain mesh).
+    theirs = mesh_scene.ray_intersect_preliminary(ray)
+    mitsuba_form = mi.PreliminaryIntersection3f(pi)
+    mitsuba_form.prim_index, mitsuba_form.prim_uv = theirs.prim_index, theirs.prim_uv
+    si2 = mitsuba_form.compute_surface_interaction(ray)
+    assert int(dr.slice(pi.prim_uv.x)) == int(dr.slice(si.prim_index)) == int(dr.slice(si2.prim_index))
+    assert np.allclose(np.array(si.p), np.array(si2.p), atol=1e-5)
+    assert bool(dr.all(si.shape == mi.ShapePtr(_bbh_shape(scene)))) and bool(dr.all(si2.shape == si.shape))
+
+
+# ---------------------------------------------------------------------------------- integrators
+
+# Every integrator the 3.9.1 wheel ships (C++ plugins and Python AD integrators), with the
+# nested integrators or settings it needs.
+INTEGRATORS = [
+    ("path", {}), ("volpath", {}), ("volpathmis", {}), ("direct", {}), ("ptracer", {}), ("depth", {}),
+    ("aov", {"aovs": "dd:depth,nn:sh_normal"}), ("moment", {"nested": {"type": "path"}}),
+    ("prb", {}), ("prb_basic", {}), ("prbvolpath", {}), ("direct_projective", {}), ("prb_projective", {}),
+    ("volprim_rf_basic", {}),
+]
+
+
+@pytest.mark.parametrize("name, params", INTEGRATORS, ids=[n for n, _ in INTEGRATORS])
+def test_every_integrator_renders_bbh_shapes_as_meshes(name, params):
+    integrator = {"type": name, **params}
+    textured = name in ("path", "ptracer")  # a spatially varying area light: eval_parameterization
+    ours = _render(_scene("bbh", integrator, res=8, spp=4, textured_light=textured))
+    theirs = _render(_scene("mesh", integrator, res=8, spp=4, textured_light=textured))
+    assert ours.shape == theirs.shape and np.isfinite(ours).all()
+    assert _mean_rel(ours, theirs) <= MEAN_REL_MAX
+
+
+def test_stokes_renders_bbh_shapes_in_a_polarized_variant():
+    mi.set_variant("llvm_ad_mono_polarized")
+    integrator = {"type": "stokes", "nested": {"type": "path"}}
+    ours, theirs = (_render(_scene(k, integrator, res=8, spp=4)) for k in ("bbh", "mesh"))
+    assert ours.shape[-1] > 4 and _mean_rel(ours, theirs) <= MEAN_REL_MAX
