@@ -355,3 +355,19 @@ def test_stokes_renders_bbh_shapes_in_a_polarized_variant():
     integrator = {"type": "stokes", "nested": {"type": "path"}}
     ours, theirs = (_render(_scene(k, integrator, res=8, spp=4)) for k in ("bbh", "mesh"))
     assert ours.shape[-1] > 4 and _mean_rel(ours, theirs) <= MEAN_REL_MAX
+
+
+def test_the_readme_optimisation_loop_converges_as_over_the_mesh():
+    """README's pose optimisation (bbh.comparisons.dropin_benchmark.PoseOptimisation): the bbh
+    shape follows the mesh's trajectory, and both approach the true position."""
+    from bbh.comparisons.dropin_benchmark import PoseOptimisation
+
+    runs = {kind: PoseOptimisation(mi, dr, kind, lr=0.03, spp=4) for kind in ("mesh", "bbh")}
+    for it in range(6):
+        for run in runs.values():
+            run.step(it)
+    errors = {kind: run.error() for kind, run in runs.items()}
+    start = float(np.hypot(0.12, -0.08))
+    assert errors["mesh"] < 0.6 * start
+    assert errors["bbh"] == pytest.approx(errors["mesh"], abs=1e-3)
+    assert np.allclose(runs["bbh"].losses, runs["mesh"].losses, rtol=1e-2)
