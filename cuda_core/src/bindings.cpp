@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <optional>
+#include <type_traits>
 
 #include "builder.h"
 #include "cpu_batch.h"
@@ -111,6 +112,55 @@ std::vector<bbh::Vec3> triangle_soup(const Mat3f& vertices, const Mat3i& faces) 
     return soup;
 }
 
+// The monitor of the module's long loops (cpu_batch.h): each poll briefly takes the GIL back to
+// let Python handle signals (Ctrl-C raises KeyboardInterrupt in the main thread; other threads
+// see none) and to call the caller's progress(done, total). A Python error from either stops the
+// batch and is raised once the loop has ended.
+struct PythonMonitor final : bbh::BatchMonitor {
+    nb::object progress;  // None or a callable
+    explicit PythonMonitor(nb::object p) : progress(std::move(p)) {}
+    // False (stop) with the Python error left set, for monitored() to raise.
+    bool poll(int64_t done, int64_t total) override {
+        nb::gil_scoped_acquire gil;
+        if (PyErr_CheckSignals() != 0) return false;
+        if (!progress.is_none()) {
+            try {
+                progress(done, total);
+            } catch (nb::python_error& e) {
+                e.restore();
+                return false;
+            }
+        }
+        return true;
+    }
+};
+
+// Runs body() with the GIL released under a PythonMonitor; raises the error that stopped it.
+template <class Body>
+auto monitored(nb::handle progress, Body&& body) {
+    PythonMonitor monitor{nb::borrow(progress)};
+    auto finish = [&] {
+        if (monitor.stopped) throw nb::python_error();  // the error the stopping poll left set
+    };
+    if constexpr (std::is_void_v<decltype(body())>) {
+        {
+            bbh::ScopedBatchMonitor scope(&monitor);
+            nb::gil_scoped_release release;
+            body();
+        }
+        finish();
+    } else {
+        decltype(body()) result;
+        {
+            bbh::ScopedBatchMonitor scope(&monitor);
+            nb::gil_scoped_release release;
+            result = body();
+        }
+        finish();
+        return result;
+    }
+}
+
 }  // namespace
 
 NB_MODULE(_core, m) {
@@ -136,6 +186,8 @@ NB_MODULE(_core, m) {
               if (!bbh::set_isa(isa)) throw nb::value_error(("ISA '" + name + "' is not supported here").c_str());
           },
           "name"_a, "forces the instruction set of later traces (the BBH_ISA environment variable at import)");
+    m.def("environment_problem", []() { return std::string(bbh::environment_problem()); },
+          "what is wrong with BBH_ISA / BBH_PACKETS ('' when nothing is)");
     m.def("supported_isas", []() {
         nb::list l;
         for (int k = 0; k < bbh::kIsaCount; ++k)
@@ -198,7 +250,8 @@ NB_MODULE(_core, m) {
              std::optional<FloatIn> tmin, std::optional<FloatIn> tmax, float tmin_default, float tmax_default,
              Out1<float> t, Out1<float> u, Out1<float> v, Out1<int32_t> prim, std::optional<Out1<uint32_t>> box_tests,
              std::optional<Out1<uint32_t>> tri_tests, int traversal, bool any_hit, bool robust, bool counters,
-             int threads, std::optional<nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>> active) {
+             int threads, std::optional<nb::ndarray<const uint8_t, nb::ndim<1>, nb::c_contig, nb::device::cpu>> active,
+             nb::handle progress) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
               if (active) {
                   if (int64_t(active->shape(0)) != rays.count) throw nb::value_error("active has the wrong length");
@@ -209,36 +262,31 @@ NB_MODULE(_core, m) {
               if (tri_tests) out.tri_tests = checked_out(*tri_tests, rays.count, "tri_tests");
               const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
               tree.for_traversal(traversal);
-              bbh::CounterTotals totals;
-              {
-                  nb::gil_scoped_release release;
-                  totals = bbh::trace_cpu(tree.view(), rays, out, opt, threads);
-              }
+              const bbh::CounterTotals totals =
+                  monitored(progress, [&] { return bbh::trace_cpu(tree.view(), rays, out, opt, threads); });
               return totals_dict(totals);
           },
           // Keyword-only after the tree: 22 arguments are too many to pass by position safely.
           "tree"_a, nb::kw_only(), "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(),
           "tmax"_a.none(), "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a,
           "box_tests"_a.none(), "tri_tests"_a.none(), "traversal"_a, "any_hit"_a, "robust"_a, "counters"_a,
-          "threads"_a, "active"_a.none() = nb::none());
+          "threads"_a, "active"_a.none() = nb::none(), "progress"_a.none() = nb::none());
 
     m.def("bench_article",
           [](Tree& tree, int64_t n, uint64_t seed, float cx, float cy, float cz, float radius, int traversal,
-             bool any_hit, bool robust, bool counters, int threads) {
+             bool any_hit, bool robust, bool counters, int threads, nb::handle progress) {
               if (n < 0) throw nb::value_error("ray count must not be negative");
               const bbh::TraceOptions opt = make_options(traversal, any_hit, robust, counters);
               tree.for_traversal(traversal);
-              bbh::ArticleBench r;
-              {
-                  nb::gil_scoped_release release;
-                  r = bbh::bench_article_cpu(tree.view(), n, seed, bbh::Vec3{cx, cy, cz}, radius, opt, threads);
-              }
+              const bbh::ArticleBench r = monitored(progress, [&] {
+                  return bbh::bench_article_cpu(tree.view(), n, seed, bbh::Vec3{cx, cy, cz}, radius, opt, threads);
+              });
               nb::dict d = totals_dict(r.totals);
               d["seconds"] = r.seconds;
               return d;
           },
           "tree"_a, "n"_a, "seed"_a, "cx"_a, "cy"_a, "cz"_a, "radius"_a, "traversal"_a, "any_hit"_a, "robust"_a,
-          "counters"_a, "threads"_a);
+          "counters"_a, "threads"_a, "progress"_a.none() = nb::none());
 
     m.def("article_rays",
           [](int64_t n, uint64_t seed, float cx, float cy, float cz, float radius,
@@ -246,8 +294,10 @@ NB_MODULE(_core, m) {
              nb::ndarray<float, nb::shape<-1, 3>, nb::c_contig, nb::device::cpu> directions, int threads) {
               if (int64_t(origins.shape(0)) != n || int64_t(directions.shape(0)) != n)
                   throw nb::value_error("output arrays must have n rows");
-              nb::gil_scoped_release release;
-              bbh::article_rays_cpu(n, seed, bbh::Vec3{cx, cy, cz}, radius, origins.data(), directions.data(), threads);
+              monitored(nb::none(), [&] {
+                  bbh::article_rays_cpu(n, seed, bbh::Vec3{cx, cy, cz}, radius, origins.data(), directions.data(),
+                                        threads);
+              });
           },
           "n"_a, "seed"_a, "cx"_a, "cy"_a, "cz"_a, "radius"_a, "origins"_a, "directions"_a, "threads"_a);
 
@@ -263,16 +313,17 @@ NB_MODULE(_core, m) {
               bbh::RayBatch rays = make_batch(ox, oy, oz, dx, dy, dz, tmin, tmax, tmin_default, tmax_default);
               const bbh::HitBatch out = hit_outputs(t, u, v, prim, rays.count);
               auto soup = triangle_soup(vertices, faces);
-              nb::gil_scoped_release release;
-              // The traversals' frame (the same exponent build_tree picks for these triangles).
-              const int32_t k = bbh::frame_exponent(soup.size() / 3, [&](size_t f) {
-                  bbh::Box b;
-                  for (int c = 0; c < 3; ++c) b.grow(soup[3 * f + c]);
-                  return b;
+              monitored(nb::none(), [&] {
+                  // The traversals' frame (the same exponent build_tree picks for these triangles).
+                  const int32_t k = bbh::frame_exponent(soup.size() / 3, [&](size_t f) {
+                      bbh::Box b;
+                      for (int c = 0; c < 3; ++c) b.grow(soup[3 * f + c]);
+                      return b;
+                  });
+                  const float s = float(std::ldexp(1.0, k));
+                  for (auto& p : soup) p = p * s;
+                  bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), k, rays, out, robust, any_hit, threads);
               });
-              const float s = float(std::ldexp(1.0, k));
-              for (auto& p : soup) p = p * s;
-              bbh::brute_force_cpu(soup.data(), uint32_t(faces.shape(0)), k, rays, out, robust, any_hit, threads);
           },
           "vertices"_a, "faces"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
           "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "robust"_a, "any_hit"_a, "threads"_a);
@@ -287,8 +338,9 @@ NB_MODULE(_core, m) {
               double* pv = checked_out(v, rays.count, "v");
               int32_t* pp = checked_out(prim, rays.count, "prim");
               const auto soup = triangle_soup(vertices, faces);
-              nb::gil_scoped_release release;
-              bbh::brute_force_f64_cpu(soup.data(), uint32_t(faces.shape(0)), rays, pt, pu, pv, pp, threads);
+              monitored(nb::none(), [&] {
+                  bbh::brute_force_f64_cpu(soup.data(), uint32_t(faces.shape(0)), rays, pt, pu, pv, pp, threads);
+              });
           },
           "vertices"_a, "faces"_a, "ox"_a, "oy"_a, "oz"_a, "dx"_a, "dy"_a, "dz"_a, "tmin"_a.none(), "tmax"_a.none(),
           "tmin_default"_a, "tmax_default"_a, "t"_a, "u"_a, "v"_a, "prim"_a, "threads"_a);

@@ -2,9 +2,11 @@
 
 #include <algorithm>
 #include <atomic>
+#include <cctype>
 #include <chrono>
 #include <cstdlib>
 #include <cstring>
+#include <string>
 #include <thread>
 #include <vector>
 
@@ -50,12 +52,26 @@ bool cpu_has(Isa isa) {
     return isa == Isa::Scalar || isa == Isa::Default;
 }
 
+std::string& env_problem() {
+    static std::string problem;
+    return problem;
+}
+
 std::atomic<int>& isa_state() {
     static std::atomic<int> state{[] {
         Isa isa = best_isa();
         const char* env = std::getenv("BBH_ISA");
         Isa forced;
-        if (env && *env && isa_from_name(env, forced) && isa_supported(forced)) isa = forced;
+        if (env && *env) {
+            if (!isa_from_name(env, forced)) {
+                env_problem() += std::string("BBH_ISA='") + env + "': unknown instruction set (expected one of "
+                                 "scalar, default, avx2, avx512); ";
+            } else if (!isa_supported(forced)) {
+                env_problem() += std::string("BBH_ISA='") + env + "': not supported by this CPU or build; ";
+            } else {
+                isa = forced;
+            }
+        }
         return int(isa);
     }()};
     return state;
@@ -84,14 +100,47 @@ Isa best_isa() {
 Isa current_isa() { return Isa(isa_state().load(std::memory_order_relaxed)); }
 
 namespace {
+// BBH_PACKETS as a switch: 1/true/on/yes or 0/false/off/no (any case); -1 for anything else.
+int parse_switch(const char* text) {
+    std::string w;
+    for (const char* c = text; *c; ++c) w += char(std::tolower(static_cast<unsigned char>(*c)));
+    for (const char* on : {"1", "true", "on", "yes"})
+        if (w == on) return 1;
+    for (const char* off : {"0", "false", "off", "no"})
+        if (w == off) return 0;
+    return -1;
+}
+
 std::atomic<bool>& packets_state() {
     static std::atomic<bool> state{[] {
         const char* env = std::getenv("BBH_PACKETS");
-        return !(env && std::strcmp(env, "0") == 0);
+        if (!env || !*env) return true;
+        const int on = parse_switch(env);
+        if (on < 0) {
+            env_problem() += std::string("BBH_PACKETS='") + env + "': expected 0 or 1 (or false/true, off/on, "
+                             "no/yes); ";
+            return true;
+        }
+        return on == 1;
     }()};
     return state;
 }
+
+thread_local BatchMonitor* t_monitor = nullptr;  // the calling thread's (ScopedBatchMonitor)
 }  // namespace
+
+const char* environment_problem() {
+    isa_state();
+    packets_state();
+    static const std::string text = [] {
+        std::string p = env_problem();
+        return p.size() >= 2 ? p.substr(0, p.size() - 2) : p;  // without the last "; "
+    }();
+    return text.c_str();
+}
+
+ScopedBatchMonitor::ScopedBatchMonitor(BatchMonitor* monitor) : previous_(t_monitor) { t_monitor = monitor; }
+ScopedBatchMonitor::~ScopedBatchMonitor() { t_monitor = previous_; }
 
 bool packets_enabled() { return packets_state().load(std::memory_order_relaxed); }
 void set_packets(bool enabled) { packets_state().store(enabled, std::memory_order_relaxed); }
@@ -124,9 +173,29 @@ void parallel_blocks(int64_t n, int threads, Body&& body) {
     const int64_t blocks = (n + kBlock - 1) / kBlock;
     threads = int(std::max<int64_t>(1, std::min<int64_t>(threads, blocks)));
     std::atomic<int64_t> next{0};
+    // The calling thread (slot 0) polls its monitor; the others only see `stop`.
+    BatchMonitor* const monitor = t_monitor;
+    std::atomic<bool> stop{false};
+    std::atomic<int64_t> done{0};
+    using Clock = std::chrono::steady_clock;
+    const auto interval = std::chrono::duration_cast<Clock::duration>(
+        std::chrono::duration<double>(BatchMonitor::kPollSeconds));
+    auto next_poll = Clock::now() + interval;
     auto worker = [&](int slot) {
-        for (int64_t b; (b = next.fetch_add(1, std::memory_order_relaxed)) < blocks;)
-            body(b * kBlock, std::min(n, (b + 1) * kBlock), slot);
+        for (int64_t b; !stop.load(std::memory_order_relaxed) &&
+                        (b = next.fetch_add(1, std::memory_order_relaxed)) < blocks;) {
+            const int64_t end = std::min(n, (b + 1) * kBlock);
+            body(b * kBlock, end, slot);
+            if (!monitor) continue;
+            const int64_t total_done = done.fetch_add(end - b * kBlock, std::memory_order_relaxed) + end - b * kBlock;
+            if (slot == 0 && Clock::now() >= next_poll) {
+                if (!monitor->poll(total_done, n)) {
+                    monitor->stopped = true;
+                    stop.store(true, std::memory_order_relaxed);
+                }
+                next_poll = Clock::now() + interval;
+            }
+        }
     };
     if (threads == 1) { worker(0); return; }
     std::vector<std::thread> pool;
@@ -201,7 +270,7 @@ CounterTotals trace_serial(const BBHView& bvh, const RayBatch& rays, const HitBa
 CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
                         int threads) {
     threads = resolve_threads(threads);
-    if (threads == 1) return trace_serial(bvh, rays, out, opt);
+    if (threads == 1 && !t_monitor) return trace_serial(bvh, rays, out, opt);  // a monitor needs blocks
     const IsaEntry* isa = isa_for(opt.traversal);
     std::vector<SlotTotals> slots(threads);
     parallel_blocks(rays.count, threads, [&](int64_t begin, int64_t end, int slot) {
@@ -289,7 +358,9 @@ void brute_force_f64_cpu(const Vec3* verts, uint32_t tri_count, const RayBatch& 
             const Vec3 o = rays.origin(i), d = rays.direction(i);
             const float tmin = rays.t_min(i), tmax = rays.t_max(i);
             HitD h;
-            if (ray_is_valid(o, d, tmin, tmax)) h = brute_force_ray_f64(verts, tri_count, o, d, tmin, tmax);
+            // tmax capped as the float32 paths cap it (ray_to_frame): t must fit in a float.
+            if (ray_is_valid(o, d, tmin, tmax))
+                h = brute_force_ray_f64(verts, tri_count, o, d, tmin, min_f(tmax, kMaxT));
             t[i] = h.prim >= 0 ? h.t : double(kInf);
             u[i] = h.u; v[i] = h.v; prim[i] = h.prim;
         }

@@ -10,6 +10,34 @@ namespace bbh {
 
 int resolve_threads(int requested);
 
+// A watcher of long batches (Ctrl-C, progress bars): every function here that spreads rays over
+// threads polls the calling thread's monitor between blocks of rays, from the calling thread
+// only, at most every kPollSeconds, and stops taking blocks when poll returns false (the rays
+// not yet traced are left unwritten). Installed for the calling thread by ScopedBatchMonitor;
+// batches without one (the Mitsuba plugin's packets) are never polled.
+struct BatchMonitor {
+    static constexpr double kPollSeconds = 0.1;
+    virtual ~BatchMonitor() = default;
+    virtual bool poll(int64_t done, int64_t total) = 0;  // rays done of total; false: stop
+    bool stopped = false;                                 // set when a poll stopped a batch
+};
+
+class ScopedBatchMonitor {
+public:
+    explicit ScopedBatchMonitor(BatchMonitor* monitor);
+    ~ScopedBatchMonitor();
+    ScopedBatchMonitor(const ScopedBatchMonitor&) = delete;
+    ScopedBatchMonitor& operator=(const ScopedBatchMonitor&) = delete;
+
+private:
+    BatchMonitor* previous_;
+};
+
+// What is wrong with the environment variables BBH_ISA and BBH_PACKETS, read at start-up
+// (an empty string when nothing is): an unknown or unsupported ISA name, a BBH_PACKETS that
+// is not 0/1/true/false/on/off/yes/no. The defaults apply meanwhile.
+const char* environment_problem();
+
 CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
                         int threads);
 

@@ -56,12 +56,13 @@ struct MeshAccel::Impl {
 MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t* faces, size_t face_count,
                      const MeshAccelParams& params)
     : impl_(std::make_unique<Impl>()) {
+    if (const char* problem = environment_problem(); *problem) throw std::invalid_argument(problem);
     const BuilderKind builder = builder_from_name(params.builder);  // throws naming the bad name
     const int traversal = traversal_from_name(params.traversal);
     if (traversal < 0)
         throw std::invalid_argument("traversal must be one of baseline, cutoff, dirheur, ordered, wide, wide8; got \"" +
                                     params.traversal + "\"");
-    if (params.leaf_size != -1 && (params.leaf_size < 1 || params.leaf_size > 1024))
+    if (params.leaf_size != MeshAccelParams::kDefaultLeafSize && (params.leaf_size < 1 || params.leaf_size > 1024))
         throw std::invalid_argument("leaf_size must be between 1 and 1024, got " + std::to_string(params.leaf_size));
     // The triangle index travels back to Mitsuba as an exactly representable float.
     if (face_count >= (size_t(1) << 24))
@@ -80,7 +81,8 @@ MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t*
 
     BuildParams bp;
     bp.builder = builder;
-    bp.leaf_size = params.leaf_size == -1 ? default_leaf_size(builder) : uint32_t(params.leaf_size);
+    bp.leaf_size = params.leaf_size == MeshAccelParams::kDefaultLeafSize ? default_leaf_size(builder)
+                                                                         : uint32_t(params.leaf_size);
     Impl& m = *impl_;
     m.layouts.tree = build_tree(vertices, vertex_count, face_ids.data(), face_count, bp);
     m.layouts.prepare(Traversal(traversal));

@@ -12,7 +12,10 @@ namespace bbh {
 struct MeshAccelParams {
     std::string builder = "sah";    // "median" or "sah"
     std::string traversal = "wide8"; // any name of traversal_from_name()
-    int leaf_size = -1;             // -1: the builder's default
+    // kDefaultLeafSize: the builder's default. 64-bit so that a value read from a Mitsuba
+    // <integer> (int64) arrives unwrapped and out-of-range values are refused, not truncated.
+    static constexpr int64_t kDefaultLeafSize = -1;
+    int64_t leaf_size = kDefaultLeafSize;
     bool robust = false;            // watertight triangle and conservative box tests
     bool counters = false;          // add up box and triangle tests (CountingMode)
 };

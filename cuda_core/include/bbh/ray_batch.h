@@ -46,6 +46,9 @@ struct CounterTotals {
     }
 };
 
+// The largest t a hit may have (FLT_MAX): the caps of tmax that keep t finite.
+constexpr float kMaxT = 3.40282347e+38f;
+
 // 2^k as a float, for k in [-126, 127] (clamped), built from its bits: exact and cheap.
 BBH_HD float pow2f(int k) {
     k = k < -126 ? -126 : (k > 127 ? 127 : k);
@@ -75,9 +78,12 @@ BBH_HD int exponent_of(float x) {
 // Moller-Trumbore's products stay in range for any mesh size and any direction length. Both
 // maps are exact; t scales by a power of two 2^kt: tmin and tmax are mapped into the frame and
 // the hit's t back with t_back = 2^-kt (u, v are unchanged). False for a ray that misses by
-// definition (invalid, or its mapped origin overflows).
+// definition (invalid, or its mapped origin overflows). tmax is capped at the largest float
+// (kMaxT): a hit's t must come back finite, and t' 2^-kt overflows past it (a direction of
+// 1e-39 puts the icosahedron at t = 4e39).
 BBH_HD bool ray_to_frame(int32_t frame_exp, Vec3 o, Vec3 d, float tmin, float tmax, Ray& ray, float& t_back) {
     if (!ray_is_valid(o, d, tmin, tmax)) return false;
+    tmax = min_f(tmax, kMaxT);
     const float ax = d.x < 0.0f ? -d.x : d.x, ay = d.y < 0.0f ? -d.y : d.y, az = d.z < 0.0f ? -d.z : d.z;
     // o' = o 2^f, d' = d 2^(f - kt): o' + t' d' = (o + t d) 2^f for t' = t 2^kt.
     int kt = frame_exp + exponent_of(max_f(ax, max_f(ay, az)));

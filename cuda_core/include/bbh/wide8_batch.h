@@ -126,7 +126,7 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
     const __m256 ts = pow2_lanes(kt);
     for (int a = 0; a < 3; ++a) { o[a] = _mm256_mul_ps(o[a], so); d[a] = _mm256_mul_ps(d[a], sd); }
     tmin = _mm256_mul_ps(tmin, ts);
-    tmax = _mm256_mul_ps(tmax, ts);
+    tmax = _mm256_mul_ps(_mm256_min_ps(tmax, _mm256_set1_ps(kMaxT)), ts);  // ray_to_frame's cap
     ok = _mm256_and_ps(ok, valid_lanes(o, d, tmin, tmax));
     _mm256_storeu_ps(t_back, pow2_lanes(_mm256_sub_epi32(_mm256_setzero_si256(), kt)));
     const uint32_t lanes = active & uint32_t(_mm256_movemask_ps(ok));
