@@ -250,9 +250,14 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
         raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin (twins exist for "
                          f"{', '.join(TWINS)}) and the {variant} variant cannot use the bbh shape plugin: "
                          "bbh diff would not test what this scene renders with")
-    out_dir.mkdir(parents=True, exist_ok=True)
     mi, scene, _ = load_scene(path, variant, defines, res)
+    if not scene.shapes():
+        raise ValueError(f"{path}: the scene has no shapes: bbh diff has nothing to trace")
     accel = BBHSceneAccel(scene, mi, builder=builder, traversal=traversal, robust=robust)
+    if accel.triangle_count == 0:
+        names = ", ".join(s.class_name() for _, s in accel.pieces.analytic)
+        raise ValueError(f"{path}: the scene has no triangle meshes (only {names}): the BBH would trace nothing, "
+                         "so bbh diff cannot test it (analytic shapes are Mitsuba's own routines on both sides)")
     step = progress.update if progress is not None else (lambda k=1: None)
     prim_ray, (h, w) = primary_rays(mi, dr, scene)
     rays = {"primary": prim_ray, "random": sphere_rays(mi, dr, scene, random_rays, seed)}
@@ -261,6 +266,7 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     images, imgs, p_map = diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust,
                                       defines, twins=twins)
     step(1)
+    out_dir.mkdir(parents=True, exist_ok=True)
     stem = path.stem
     figures = []
     if twins:

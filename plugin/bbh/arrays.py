@@ -96,10 +96,14 @@ def split_range(x, n: int, name: str, default: float, per_ray=host_per_ray, keep
     """
     if x is None:
         return None, default
-    if isinstance(x, numbers.Real) or np.isscalar(x):
-        return None, float(x)
+    if isinstance(x, numbers.Real) or np.isscalar(x) or (not is_drjit(x) and np.ndim(x) == 0):
+        # a 0-d array (np.array(1.0)) is a scalar too
+        try:
+            return None, float(x)
+        except (TypeError, ValueError):
+            raise ValueError(f"{name} must be a number or a per-ray array, got {x!r}") from None
     arr = per_ray(x, name)
-    shape = getattr(arr, "shape", (len(arr),))
+    shape = arr.shape if hasattr(arr, "shape") else (len(arr),)
     if tuple(shape) == (1,) and n != 1:
         return (arr, default) if keep_single else (None, float(arr[0]))
     if tuple(shape) != (n,):

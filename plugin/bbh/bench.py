@@ -72,20 +72,34 @@ class BenchResult:
 
 def run_article_bench(bvh: BBH, mesh: str, traversal: str, rays: int, seed: int = DEFAULT_SEED,
                       radius_scale: float = DEFAULT_RADIUS_SCALE, threads: int = 0,
-                      production: bool = True, robust: bool = False) -> BenchResult:
-    """Counting run, then (optionally) a production run on the same seeded rays."""
+                      production: bool = True, robust: bool = False, progress=None) -> BenchResult:
+    """Counting run, then (optionally) a production run on the same seeded rays.
+    progress: optional callable(done, total) with the rays of both runs (total: 2 x rays with
+    production), called about every 0.1 s; Ctrl-C stops either run between blocks of rays."""
     from .core import MAX_THREADS
-    from .params import check_int_range
+    from .params import check_flag, check_int_range
     from .rays import MAX_RAYS, MAX_SEED
 
+    production, robust = check_flag(production, "production"), check_flag(robust, "robust")
+    if progress is not None and not callable(progress):
+        raise TypeError(f"progress must be a callable(done, total) or None, got {progress!r}")
     rays = check_int_range(rays, "rays", 0, MAX_RAYS)
     seed = check_int_range(seed, "seed", 0, MAX_SEED)
     threads = check_int_range(threads, "threads", 0, MAX_THREADS)
     center, radius = article_sphere(bvh.vertices, radius_scale)
     args = (bvh._tree, int(rays), int(seed), *map(float, center), float(radius), traversal_id(traversal),
-            False, bool(robust))
-    counted = _core.bench_article(*args, True, int(threads))
-    prod = _core.bench_article(*args, False, int(threads)) if production else None
+            False, robust)
+    total = rays * (2 if production else 1)
+
+    def run(counters: bool, offset: int) -> dict:
+        report = None if progress is None else (lambda done, _n: progress(offset + done, total))
+        result = _core.bench_article(*args, counters, int(threads), progress=report)
+        if progress is not None:
+            progress(offset + rays, total)
+        return result
+
+    counted = run(True, 0)
+    prod = run(False, rays) if production else None
     if prod is not None and prod["hits"] != counted["hits"]:
         raise RuntimeError("production and counting runs disagree on hits: a traversal bug")
     return BenchResult(mesh, bvh.builder, bvh.leaf_size, traversal, counted["rays"], counted["hits"],
@@ -103,7 +117,11 @@ def _hardware_threads() -> int:
 def article_table(rays: int, builders=("median",), traversals=ARTICLE_TRAVERSALS, meshes=tuple(ARTICLE_MESHES),
                   leaf_size: int | None = None, seed: int = DEFAULT_SEED, threads: int = 0,
                   production: bool = False, progress=None) -> list[BenchResult]:
-    """Every (mesh, builder, traversal) cell of the article's tables."""
+    """Every (mesh, builder, traversal) cell of the article's tables (progress: a tqdm-like bar,
+    advanced by one per cell)."""
+    from .params import check_flag
+
+    production = check_flag(production, "production")
     results = []
     for mesh in meshes:
         v, f = named_mesh(mesh)

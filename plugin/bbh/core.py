@@ -8,7 +8,7 @@ from .arrays import is_drjit, on_cuda_device, range_args, ray_components
 from .hit_arrays import check_output, drjit_float_type, host_hit_arrays
 from .hits import Hits
 from .names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS, traversal_id
-from .params import check_int_range
+from .params import check_flag, check_int_range
 from .validation import as_mesh_arrays
 
 __all__ = ["BBH", "Hits", "brute_force", "TRAVERSALS", "BUILDERS", "SCENE_BUILDER", "SCENE_TRAVERSAL",
@@ -40,6 +40,7 @@ class BBH:
     def __init__(self, vertices, faces, builder: str = "median", leaf_size: int | None = None,
                  max_depth: int = _core.max_depth, sah_bins: int = 16,
                  sah_traversal_cost: float = DEFAULT_SAH_TRAVERSAL_COST):
+        check_environment()
         if builder not in BUILDERS:
             raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
         if leaf_size is None:
@@ -78,7 +79,7 @@ class BBH:
 
     def trace(self, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur",
               counters: bool = False, robust: bool = False, any_hit: bool = False,
-              threads: int | None = None, active=None, output: str | None = None) -> Hits:
+              threads: int | None = None, active=None, output: str | None = None, progress=None) -> Hits:
         """Traces rays; origins and directions are (N, 3) arrays or Dr.Jit 3-vectors.
 
         Hits are accepted for tmin < t < tmax (defaults 0 and inf; scalars or per-ray arrays).
@@ -90,7 +91,14 @@ class BBH:
         output: None (NumPy hits for host rays, arrays of the rays' library for CUDA rays),
         'numpy', or 'drjit': Dr.Jit arrays of the rays' variant (Float, Int32, UInt32) that the
         core writes in place, for Dr.Jit rays on either backend.
+        progress: optional callable(done, total) called with rays traced so far, about every
+        0.1 s of a long CPU trace. Ctrl-C stops a CPU trace between blocks of rays
+        (KeyboardInterrupt).
         """
+        counters, robust = check_flag(counters, "counters"), check_flag(robust, "robust")
+        any_hit = check_flag(any_hit, "any_hit")
+        if progress is not None and not callable(progress):
+            raise TypeError(f"progress must be a callable(done, total) or None, got {progress!r}")
         tid = traversal_id(traversal)
         check_output(output)
         if on_cuda_device(origins) or on_cuda_device(directions):
@@ -112,8 +120,8 @@ class BBH:
         totals = _core.trace(
             self._tree, ox=o[0], oy=o[1], oz=o[2], dx=d[0], dy=d[1], dz=d[2], tmin=lo, tmax=hi,
             tmin_default=lo_s, tmax_default=hi_s, **out,
-            traversal=tid, any_hit=bool(any_hit), robust=bool(robust), counters=bool(counters),
-            threads=_threads(threads), active=mask)
+            traversal=tid, any_hit=any_hit, robust=robust, counters=counters,
+            threads=_threads(threads), active=mask, progress=progress)
         return Hits(out["t"], out["prim"], out["u"], out["v"], out["box_tests"], out["tri_tests"], totals)
 
     def __repr__(self) -> str:
@@ -152,6 +160,8 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
                 any_hit: bool = False, precision: str = "float32", threads: int | None = None) -> Hits:
     """Reference: every ray against every triangle. precision='float64' intersects the
     float32 inputs in double precision (watertight), the yardstick for error measurement."""
+    check_environment()
+    robust, any_hit = check_flag(robust, "robust"), check_flag(any_hit, "any_hit")
     vs, fs = as_mesh_arrays(vertices, faces)
     o, d, n = ray_components(origins, directions)
     args = range_args(tmin, tmax, n)
@@ -163,8 +173,22 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     if dtype is np.float64:
         _core.brute_force_f64(vs, fs, *o, *d, *args, t, u, v, prim, _threads(threads))
     else:
-        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads))
+        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, robust, any_hit, _threads(threads))
     return Hits(t, prim, u, v)
+
+
+def environment_problem() -> str | None:
+    """What is wrong with $BBH_ISA or $BBH_PACKETS (read when the core loads: an instruction set
+    set_isa would reject, a BBH_PACKETS that is not 0/1/true/false/on/off/yes/no), or None."""
+    return _core.environment_problem() or None
+
+
+def check_environment() -> None:
+    """ValueError naming $BBH_ISA / $BBH_PACKETS when either is set to something unusable
+    (the core would otherwise go on with its defaults without a word)."""
+    problem = environment_problem()
+    if problem:
+        raise ValueError(problem)
 
 
 def isa() -> str:
@@ -187,8 +211,9 @@ def set_packets(enabled: bool) -> bool:
     """Turns packet tracing on or off for later traces (the environment variable BBH_PACKETS=0
     turns it off at import); returns the previous setting. Hits are the same either way (the
     one-ray path is what the counting mode and the scalar ISA always run)."""
+    enabled = check_flag(enabled, "enabled")
     previous = packets()
-    _core.set_packets(bool(enabled))
+    _core.set_packets(enabled)
     return previous
 
 

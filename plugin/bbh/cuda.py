@@ -24,6 +24,7 @@ from .arrays import is_drjit, on_cuda_device, split_range
 from .hit_arrays import drjit_empty
 from .hits import Hits
 from .names import traversal_id
+from .params import check_flag
 
 _TOTAL_KEYS = ("rays", "hits", "box_tests", "tri_tests")
 
@@ -263,6 +264,8 @@ def trace(bvh, origins, directions, tmin=None, tmax=None, traversal: str = "dirh
     sync=True waits for the kernel before returning (for timing); otherwise the results are
     ordered on the rays' stream as described in the module docstring.
     """
+    counters, robust = check_flag(counters, "counters"), check_flag(robust, "robust")
+    any_hit, sync = check_flag(any_hit, "any_hit"), check_flag(sync, "sync")
     ok, why = available()
     if not ok:
         raise ValueError(f"the rays are CUDA arrays but the GPU path cannot run: {why}")

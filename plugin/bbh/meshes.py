@@ -1,11 +1,13 @@
 """Meshes: loading from files (trimesh), the generated icosahedron, and the article's three."""
 from __future__ import annotations
 
+import io
 from pathlib import Path
 
 import numpy as np
 
 from .data import MESH_DIR_ENV, mesh_dir, missing_mesh_message
+from .mesh_files import check_mesh_file
 
 __all__ = ["ARTICLE_MESHES", "MESH_DIR_ENV", "mesh_dir", "load_mesh", "icosahedron", "named_mesh",
            "bounding_sphere"]
@@ -28,8 +30,21 @@ def load_mesh(path) -> tuple[np.ndarray, np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"mesh file not found: {path}")
+    check_mesh_file(path)  # binary .obj, PLY without faces: trimesh's errors would not say so
+    source, kind = str(path), None
+    if path.suffix.lower() == ".obj":
+        data = path.read_bytes()
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:
+            # Latin-1 comments or names: trimesh would ask charset_normalizer to guess the
+            # encoding; OBJ's syntax is ASCII, so reading the bytes as Latin-1 keeps it intact.
+            source, kind = io.BytesIO(data.decode("latin-1").encode("utf-8")), "obj"
     try:
-        mesh = trimesh.load(str(path), force="mesh", process=False)
+        mesh = trimesh.load(source, file_type=kind, force="mesh", process=False)
+    except ImportError as e:  # an optional module trimesh wants for this file (e.g. to guess a text encoding)
+        raise ValueError(f"{path}: cannot read the mesh: trimesh needs the module {e.name or e} for this "
+                         "file") from e
     except (IndexError, KeyError, ValueError, TypeError, UnicodeDecodeError) as e:
         # trimesh's own errors (a face index past the vertex list, a malformed header) do not
         # name the file.

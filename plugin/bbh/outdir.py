@@ -12,26 +12,35 @@ def _marker(out: Path, marker: str) -> Path:
 
 
 def owned_files(out: Path, marker: str) -> list[str] | None:
-    """The files (relative paths) the marker says an earlier run wrote; None without a marker."""
+    """The files (relative paths) the marker says an earlier run wrote; None without a readable
+    marker (absent, unreadable, not JSON, or without its list of files): such a folder is not ours."""
     m = _marker(out, marker)
     if not m.is_file():
         return None
     try:
-        data = json.loads(m.read_text())
-        files = data["files"]
-    except (ValueError, KeyError, TypeError):
-        return []
+        files = json.loads(m.read_text())["files"]
+    except (OSError, UnicodeDecodeError, ValueError, KeyError, TypeError):
+        return None
+    if not isinstance(files, list):
+        return None
     return [f for f in files if isinstance(f, str)]
 
 
-def claim_output_dir(out, marker: str, command: str, force: bool = False) -> Path:
-    """Checks that `out` may be written (creating it if new); raises ValueError otherwise."""
+def check_output_dir(out, marker: str, command: str, force: bool = False) -> Path:
+    """Checks that `out` may be written, creating nothing; raises ValueError otherwise."""
     out = Path(out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out {out}: is a file, not a folder")
     if out.is_dir() and not force and owned_files(out, marker) is None and any(out.iterdir()):
-        raise ValueError(f"--out {out}: the folder is not empty and was not written by {command} (no {marker} "
-                         f"marker in it); choose a new or empty folder, or pass --force to write into it anyway")
+        raise ValueError(f"--out {out}: the folder is not empty and was not written by {command} (no readable "
+                         f"{marker} marker in it); choose a new or empty folder, or pass --force to write into it "
+                         "anyway")
+    return out
+
+
+def claim_output_dir(out, marker: str, command: str, force: bool = False) -> Path:
+    """check_output_dir, then creates the folder if it is new."""
+    out = check_output_dir(out, marker, command, force)
     out.mkdir(parents=True, exist_ok=True)
     return out
 

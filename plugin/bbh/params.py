@@ -21,6 +21,19 @@ def parse_bool(value, name: str, where: str = "integrator parameter") -> bool:
                      f"or the string true/false)")
 
 
+def check_flag(value, name: str) -> bool:
+    """A flag of the Python API: True/False (NumPy bools too); anything else, the strings
+    "no" and "false" or the integers 0 and 1 included, raises TypeError naming the argument."""
+    if isinstance(value, bool):
+        return value
+    import numpy as np
+
+    if isinstance(value, np.bool_) or (isinstance(value, np.ndarray) and value.shape == () and
+                                        value.dtype == np.bool_):
+        return bool(value)
+    raise TypeError(f"{name} must be True or False, got {value!r} ({type(value).__name__})")
+
+
 def get_bool(props, name: str, default: bool, where: str = "integrator parameter") -> bool:
     """A boolean Mitsuba property read strictly (see parse_bool); default when absent."""
     if name not in props:

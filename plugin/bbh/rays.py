@@ -6,9 +6,11 @@ import numpy as np
 from . import _core
 from .meshes import bounding_sphere
 from .params import check_int_range
+from .resources import check_ray_count
 
 MAX_SEED = 2**64 - 1  # the generator's seed is a uint64
 MAX_RAYS = 2**40
+RAY_BYTES = 24  # an origin and a direction, float32
 
 # The article scales its hand-tuned sphere by 1.1; ours is the bounding sphere about the
 # bounding-box centre, which the article's scheme then multiplies by this factor.
@@ -25,6 +27,7 @@ def article_rays(vertices, n: int, seed: int = DEFAULT_SEED, radius_scale: float
                  threads: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """n rays of the article's scheme around the mesh: (origins (n,3), unit directions (n,3))."""
     n = check_int_range(n, "n (rays)", 0, MAX_RAYS)
+    check_ray_count(n, "n (rays)", RAY_BYTES, max_rays=MAX_RAYS)  # the two arrays must fit in memory
     seed = check_int_range(seed, "seed", 0, MAX_SEED)
     center, radius = article_sphere(vertices, radius_scale)
     o = np.empty((n, 3), np.float32)

@@ -8,7 +8,8 @@ import sys
 
 from ..data import MESH_DIR_ENV, MESH_OPTION
 from . import errors as _errors
-from .errors import DEBUG_ENV, debug_enabled
+from .errors import DEBUG_ENV, debug_enabled, debug_env_problem
+from .interrupts import INTERRUPTED, stop_within_grace
 
 # Subcommand modules, in the order --help lists them.
 SUBCOMMANDS = ["bench", "render", "diff", "report", "stability"]
@@ -36,14 +37,24 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    from ..core import environment_problem
+
+    problem = debug_env_problem() or environment_problem()
+    if problem:  # a setting the run would otherwise ignore without a word
+        print(f"bbh {args.command}: error: {problem}", file=sys.stderr)
+        return _errors.USER_ERROR
     if args.mesh_dir:
         os.environ[MESH_DIR_ENV] = args.mesh_dir  # read by bbh.data.mesh_dir, here and in child processes
     try:
-        return int(args.func(args) or 0)
+        with stop_within_grace(args.command):
+            return int(args.func(args) or 0)
     except KeyboardInterrupt:
         print(f"bbh {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return INTERRUPTED
     except Exception as e:
+        if _errors.interrupted(e):  # Ctrl-C inside mi.render comes back wrapped by Dr.Jit
+            print(f"bbh {args.command}: interrupted", file=sys.stderr)
+            return INTERRUPTED
         if debug_enabled(args):
             raise
         return _errors.report(args.command, e)

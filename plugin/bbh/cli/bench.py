@@ -11,6 +11,13 @@ from ..rays import DEFAULT_SEED
 from .output import emit_json, format_table
 
 DEFAULT_RAYS = 10_000_000
+# Peak memory of --throughput per ray (bytes): the rays (NumPy and Dr.Jit), Mitsuba's and
+# embreex's hits, plus the NumPy hits kept for each BBH row. Measured with /usr/bin/time -v
+# (maximum resident set size) of `bbh bench --throughput --meshes ico --traversals wide8 --robust
+# --repeats 1` at 1M and 3M rays (2 BBH rows): 212 bytes per ray between the two; the estimate
+# below gives 232 for those two rows.
+THROUGHPUT_BYTES_PER_RAY = 200
+THROUGHPUT_BYTES_PER_ROW = 16
 
 
 def register(sub) -> None:
@@ -65,10 +72,18 @@ def check_bench_args(args) -> None:
     from ..core import MAX_LEAF_SIZE, MAX_THREADS
     from ..params import check_int_range
     from ..rays import MAX_RAYS, MAX_SEED
+    from ..resources import check_ray_count
 
     if args.rays < 1:
         raise ValueError("--rays must be at least 1")
     check_int_range(args.rays, "--rays", 1, MAX_RAYS)
+    # The article's runs make their rays on the fly (no memory per ray); --throughput and
+    # --scaling hold them, every tracer's hits and Dr.Jit's copies.
+    holds_rays = args.throughput or args.scaling
+    configs = 1 if not args.throughput else len(_builders(args)) * (2 if args.robust else 1) * \
+        (len(args.traversals.split(",")) if args.traversals else len(TRAVERSALS))
+    check_ray_count(args.rays, "--rays", THROUGHPUT_BYTES_PER_RAY + THROUGHPUT_BYTES_PER_ROW * configs
+                    if holds_rays else 0.0)
     check_int_range(args.seed, "--seed", 0, MAX_SEED)
     check_int_range(args.threads, "--threads (0: all)", 0, MAX_THREADS)
     check_int_range(args.repeats, "--repeats", 1, 10**6)
@@ -86,10 +101,15 @@ def run(args) -> int:
         return run_throughput(args)
     if args.scaling:
         return run_scaling(args)
+    from tqdm import tqdm
+
     v, f = named_mesh(args.mesh)
     bvh = BBH(v, f, builder=args.builder, leaf_size=args.leaf_size)
-    r = run_article_bench(bvh, args.mesh, args.traversal, args.rays, args.seed, threads=args.threads,
-                          robust=args.robust)
+    # Counting run, then production run: the bar counts the rays of both (Ctrl-C stops either).
+    with tqdm(total=2 * args.rays, desc=f"bench {args.mesh}/{args.traversal}", unit="ray", unit_scale=True,
+              disable=args.json, leave=False) as bar:
+        r = run_article_bench(bvh, args.mesh, args.traversal, args.rays, args.seed, threads=args.threads,
+                              robust=args.robust, progress=lambda done, _total: bar.update(done - bar.n))
     if args.json:
         emit_json(r.to_dict())
         return 0

@@ -2,11 +2,19 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from ..names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from .output import emit_json, format_table
-from .render import parse_defines
+from .render import check_scene_path, parse_defines
+
+DIFF_MARKER = ".bbh-diff"  # lists the files a diff wrote into --out (bbh.outdir)
+# Peak memory per random ray of a diff (bytes): the Dr.Jit ray, three tracers' hits and their
+# classification. /usr/bin/time -v (maximum resident set size) of `bbh diff` on an icosahedron
+# scene (--res 8 --spp 2 --replicates 2) with 16,384 and 1,048,576 random rays: 275 bytes per
+# ray between the two, rounded up.
+BYTES_PER_RANDOM_RAY = 300
 
 
 def register(sub) -> None:
@@ -32,8 +40,12 @@ def register(sub) -> None:
     p.add_argument("--builder", default=SCENE_BUILDER, choices=list(BUILDERS), help="BBH builder")
     p.add_argument("--robust", action="store_true", help="watertight triangle test, conservative boxes")
     p.add_argument("-D", dest="defines", action="append", metavar="NAME=VALUE", help="scene parameter; repeatable")
-    p.add_argument("--out", type=Path, default=None, help="folder for figures and summary.json "
-                                                          "(default: out/diff/<scene>)")
+    p.add_argument("--out", type=Path, default=None,
+                   help=f"folder for figures and summary.json (default: out/diff/<scene>); must be new, empty, or "
+                        f"written by an earlier bbh diff (it leaves a {DIFF_MARKER} marker listing its files)")
+    p.add_argument("--force", action="store_true",
+                   help="write into --out even if it holds files bbh diff did not write (they are kept, but "
+                        "summary.json and the figures are overwritten)")
     p.add_argument("--json", action="store_true", help="machine-readable output")
     p.set_defaults(func=run)
 
@@ -45,15 +57,20 @@ def run(args) -> int:
     from .output import emit_json as _emit
 
     from ..mitsuba.preflight import check_seed
+    from ..outdir import check_output_dir, mark_output_dir, remove_stale
+    from ..paths import check_utf8_path
+    from ..resources import check_ray_count
 
     for name, value, lo in (("--res", args.res, 8), ("--spp", args.spp, 1), ("--replicates", args.replicates, 2),
                             ("--random-rays", args.random_rays, 1)):
         if value < lo:
             raise ValueError(f"{name} must be at least {lo}, got {value}")
     check_seed(args.seed)
-    if args.out is not None and args.out.exists() and not args.out.is_dir():
-        raise ValueError(f"--out {args.out}: is a file, not a folder")
+    check_ray_count(args.random_rays, "--random-rays", BYTES_PER_RANDOM_RAY)
+    check_scene_path(args.scene)
     out = args.out or Path("out") / "diff" / args.scene.stem
+    check_utf8_path(out, "--out")
+    check_output_dir(out, DIFF_MARKER, "bbh diff", force=args.force)
     with tqdm(total=3, desc=f"diff {args.scene.name}", unit="stage", disable=args.json) as bar:
         summary = diff_scene(args.scene, out, res=args.res, spp=args.spp, seed=args.seed,
                              replicates=args.replicates, random_rays=args.random_rays, variant=args.variant,
@@ -61,6 +78,9 @@ def run(args) -> int:
                              defines=parse_defines(args.defines), progress=bar)
     with open(out / "summary.json", "w") as f:
         _emit(summary, f)
+    written = ["summary.json"] + [os.path.relpath(f, out) for f in summary["figures"]]
+    remove_stale(out, DIFF_MARKER, keep=set(written), pattern="*.png")
+    mark_output_dir(out, DIFF_MARKER, "bbh diff", written)
     if args.json:
         emit_json(summary)
         return 0 if summary["passed"] else 1

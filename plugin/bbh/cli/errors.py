@@ -18,8 +18,21 @@ _USER_ERRORS = (ValueError, OSError, RuntimeError, ImportError, IndexError, KeyE
                 UnicodeDecodeError, MemoryError)
 
 
+_DEBUG_ON, _DEBUG_OFF = ("1", "true", "yes", "on"), ("", "0", "false", "no", "off")
+
+
+def debug_env_problem() -> str | None:
+    """What is wrong with $BBH_DEBUG (None when it is unset or a clear on/off word)."""
+    value = os.environ.get(DEBUG_ENV, "")
+    if value.strip().lower() in _DEBUG_ON + _DEBUG_OFF:
+        return None
+    return f"{DEBUG_ENV}={value!r}: expected 1/true/yes/on or 0/false/no/off"
+
+
 def debug_enabled(args=None) -> bool:
-    return bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "") not in ("", "0")
+    """--debug, or $BBH_DEBUG set to an 'on' word (an unclear value counts as off here; main()
+    refuses it before the command runs)."""
+    return bool(getattr(args, "debug", False)) or os.environ.get(DEBUG_ENV, "").strip().lower() in _DEBUG_ON
 
 
 _PY_ERROR_LINE = re.compile(r"^\s*(?:\w+\.)*(\w*(?:Error|Exception)): (.+)$")
@@ -49,8 +62,26 @@ def _mitsuba_core_message(text: str) -> str:
     return " ".join(cleaned[:3]) if len(cleaned) <= 3 else cleaned[0] + " ... " + cleaned[-1]
 
 
+# Dr.Jit's wrapper around an error raised inside mi.render ("... (see above)", with nothing
+# above it): the message is the wrapped error's, chained as __cause__.
+_DRJIT_WRAPPER = "error while performing a custom differentiable operation"
+
+
+def interrupted(exc: BaseException) -> bool:
+    """Ctrl-C, also when Mitsuba or Dr.Jit re-raised it wrapped in their own error."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def describe(exc: BaseException) -> str:
     """One line for the user."""
+    while _DRJIT_WRAPPER in str(exc) and (exc.__cause__ or exc.__context__) is not None:
+        exc = exc.__cause__ or exc.__context__
     if isinstance(exc, FileNotFoundError) and exc.filename and not exc.args[1:]:
         msg = str(exc)
     elif isinstance(exc, OSError) and exc.filename:
@@ -73,6 +104,8 @@ def describe(exc: BaseException) -> str:
 def report(command: str, exc: BaseException, stream=None) -> int:
     """Prints the one-line error and returns the exit status."""
     stream = stream or sys.stderr
+    while _DRJIT_WRAPPER in str(exc) and (exc.__cause__ or exc.__context__) is not None:
+        exc = exc.__cause__ or exc.__context__  # classified by the wrapped error
     if isinstance(exc, _USER_ERRORS):
         print(f"bbh {command}: error: {describe(exc)}", file=stream)
         return USER_ERROR

@@ -5,7 +5,9 @@ import argparse
 import os
 from pathlib import Path
 
+from ..image_marks import written_by_bbh
 from ..names import ACCELS, BUILDERS, INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..paths import check_utf8_path
 from .output import emit_json, format_table
 
 
@@ -55,7 +57,11 @@ def register(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_common_render_args(p)
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
+                   help="output EXR (default: out/<scene>.exr); the PNG goes beside it. Never a file the scene "
+                        "reads; an existing PNG (or, without -o, EXR) is replaced only if bbh wrote it")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing PNG (or default EXR) that bbh did not write (files the scene reads "
+                        "are refused even so)")
     p.add_argument("--accel", default=None, choices=list(ACCELS),
                    help="who traces the meshes: the BBH (bbh shapes / bbh_* integrators) or Mitsuba's own Embree "
                         "(default: the scene's bbh_* integrator's, else bbh)")
@@ -80,8 +86,20 @@ def check_render_args(args) -> None:
         raise ValueError(f"--res must be at least 1, got {args.res}")
 
 
-def check_output_path(out: Path, option: str = "-o") -> None:
-    """An EXR path that can be written: the PNG goes beside it."""
+def check_scene_path(scene: Path) -> None:
+    """The scene and the mesh folder Mitsuba's resolver is given: UTF-8 names (bbh.paths)."""
+    from ..data import MESH_DIR_ENV, MESH_OPTION, mesh_dir
+
+    check_utf8_path(scene, "scene")
+    check_utf8_path(mesh_dir(), f"the mesh folder ({MESH_OPTION} / ${MESH_DIR_ENV})")
+
+
+def check_output_path(out: Path, option: str = "-o", scene: Path | None = None, defines: dict | None = None,
+                      named: bool = True, force: bool = False) -> None:
+    """An EXR path that can be written: the PNG goes beside it. With the scene: neither file is
+    one the scene reads (symlinks and hard links followed), and an existing PNG (and, unless the
+    user named it, EXR) must carry bbh's mark (bbh.image_marks) or --force."""
+    check_utf8_path(out, option)
     if out.suffix.lower() != ".exr":
         raise ValueError(f"{option} {out}: the output must be an .exr file (the PNG is written beside it)")
     if out.is_dir():
@@ -93,9 +111,27 @@ def check_output_path(out: Path, option: str = "-o") -> None:
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise ValueError(f"{option} {out}: folder {parent} is not writable")
             break
-    for f in (out, out.with_suffix(".png")):
+    png = out.with_suffix(".png")
+    for f in (out, png):
         if f.exists() and not os.access(f, os.W_OK):
             raise ValueError(f"{option} {out}: {f} exists and is not writable")
+    if scene is not None:
+        from ..mitsuba.scene_files import read_by_scene, scene_inputs  # (bbh.mitsuba imports Mitsuba)
+
+        inputs = scene_inputs(scene, defines)
+        for f in (out, png):
+            why = read_by_scene(f, inputs)
+            if why is not None:
+                real = os.path.realpath(f)
+                alias = f" (that is {real})" if real != os.path.abspath(f) else ""
+                raise ValueError(f"{option} {out}: the scene reads {f}{alias}: {why}; a render must not overwrite "
+                                 "its own input: choose another output")
+    for f, may_replace in ((out, named), (png, False)):
+        if f.is_dir():
+            raise ValueError(f"{option} {out}: {f} is a directory")
+        if f.exists() and not may_replace and not force and not written_by_bbh(f):
+            raise ValueError(f"{option} {out}: {f} exists and was not written by bbh (it has no bbh mark); "
+                             "move it, choose another output, or pass --force to replace it")
 
 
 def run(args) -> int:
@@ -104,9 +140,10 @@ def run(args) -> int:
     from ..mitsuba.render import render_file, write_outputs
 
     check_render_args(args)
+    check_scene_path(args.scene)
     defines = parse_defines(args.defines)
     out = args.output or Path("out") / (args.scene.stem + ".exr")
-    check_output_path(out)
+    check_output_path(out, scene=args.scene, defines=defines, named=args.output is not None, force=args.force)
     with tqdm(total=2, desc=f"render {args.scene.name}", unit="step", disable=args.json) as bar:
         bar.set_postfix_str("loading and rendering")
         result = render_file(args.scene, integrator=args.integrator, spp=args.spp, res=args.res,

@@ -4,7 +4,15 @@ from __future__ import annotations
 import argparse
 import sys
 
+from ..resources import check_ray_count
 from .output import emit_json
+
+# The suite at --rays 20,000 and 80,000 on this project's 2-core machine (/usr/bin/time -v of
+# `bbh stability --json`): 54 s and 181 s, 194 MB and 221 MB peak, so each ray per case adds
+# 460 bytes and 2.1 ms (every case and tracer together); 10^6 rays per case are then about 35
+# minutes, and more is refused. BYTES_PER_RAY rounds the measured slope up.
+MAX_RAYS_PER_CASE = 10**6
+BYTES_PER_RAY = 512
 
 
 def register(sub) -> None:
@@ -37,6 +45,7 @@ def run(args) -> int:
 
     if args.rays < 1:
         raise ValueError(f"--rays must be at least 1, got {args.rays}")
+    check_ray_count(args.rays, "--rays", BYTES_PER_RAY, MAX_RAYS_PER_CASE)
     if args.seed < 0:
         raise ValueError(f"--seed must not be negative, got {args.seed}")
     tracers = args.tracers.split(",") if args.tracers else None

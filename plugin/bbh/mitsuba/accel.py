@@ -15,6 +15,7 @@ import time
 import numpy as np
 
 from ..names import ACCELS, SCENE_BUILDER, SCENE_TRAVERSAL, check_name
+from ..params import check_flag
 from .convert import hits_to_drjit
 from .scene_parts import ScenePieces, scene_pieces
 
@@ -134,7 +135,7 @@ class BBHSceneAccel(_AccelBase):
         from ..core import BBH, traversal_id
 
         traversal_id(traversal)  # ValueError for unknown names, before any work
-        self.traversal, self.robust, self.builder = traversal, bool(robust), builder
+        self.traversal, self.robust, self.builder = traversal, check_flag(robust, "robust"), builder
         dr = self.dr
         self.bvh = None
         self.build_seconds = 0.0

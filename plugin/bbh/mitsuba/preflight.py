@@ -3,8 +3,7 @@ sample counts (a count of 0 kills the process with SIGFPE inside Mitsuba), seeds
 memory one wavefront of width x height x spp samples needs."""
 from __future__ import annotations
 
-import os
-from pathlib import Path
+from ..resources import MEMORY_HEADROOM, available_memory, gib  # tests patch available_memory here
 
 # Peak memory per sample of one wavefront (bytes), measured with VmHWM on llvm_ad_rgb renders
 # of scenes/icosahedron.xml: bbh_path 381 (256^2 x 16 spp) and 366 (512^2 x 16), rounded up;
@@ -13,8 +12,6 @@ from pathlib import Path
 BYTES_PER_SAMPLE = {"bbh": 400, "native": 16}
 # Per pixel, whatever the sample count: the film's accumulators and the image copies (float32).
 BYTES_PER_PIXEL = 64
-# Refuse when the estimate exceeds this fraction of the memory available.
-MEMORY_HEADROOM = 0.8
 MAX_SEED = 2**32 - 1  # Mitsuba's seeds are 32-bit
 
 
@@ -30,35 +27,6 @@ def check_seed(seed, name: str = "--seed") -> None:
         raise ValueError(f"{name} must be a whole number between 0 and {MAX_SEED}, got {seed}")
 
 
-def available_memory() -> int | None:
-    """Bytes this process may still allocate: MemAvailable, capped by a cgroup v2 limit."""
-    avail = None
-    try:
-        for line in Path("/proc/meminfo").read_text().splitlines():
-            if line.startswith("MemAvailable:"):
-                avail = int(line.split()[1]) * 1024
-    except OSError:
-        pass
-    try:
-        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        if limit != "max":
-            used = int(Path("/sys/fs/cgroup/memory.current").read_text())
-            room = int(limit) - used
-            avail = room if avail is None else min(avail, room)
-    except (OSError, ValueError):
-        pass
-    if avail is None and hasattr(os, "sysconf"):
-        try:
-            avail = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
-        except (ValueError, OSError):
-            pass
-    return avail
-
-
-def _gb(x: float) -> str:
-    return f"{x / 2**30:.1f} GiB"
-
-
 def render_passes(width: int, height: int, spp: int, integrator: str, available: int | None) -> list[int]:
     """Samples per pass so that each pass's wavefront fits in `available` bytes; one pass when
     it fits. Raises ValueError (with the estimate and what is available) when even one sample
@@ -71,9 +39,9 @@ def render_passes(width: int, height: int, spp: int, integrator: str, available:
     per_pass = int((MEMORY_HEADROOM * available - pixels * BYTES_PER_PIXEL) // (pixels * per))
     if per_pass < 1:
         raise ValueError(
-            f"a {width}x{height} render needs about {_gb(pixels * (per + BYTES_PER_PIXEL))} at 1 sample per pixel "
-            f"({_gb(need)} for {spp} spp in one pass; {integrator}, ~{per} bytes per sample) but only "
-            f"{_gb(available)} of memory is available: use a smaller --res")
+            f"a {width}x{height} render needs about {gib(pixels * (per + BYTES_PER_PIXEL))} at 1 sample per pixel "
+            f"({gib(need)} for {spp} spp in one pass; {integrator}, ~{per} bytes per sample) but only "
+            f"{gib(available)} of memory is available: use a smaller --res")
     full, rest = divmod(spp, per_pass)
     return [per_pass] * full + ([rest] if rest else [])
 
@@ -85,4 +53,6 @@ def check_render_size(sensor, spp, integrator: str) -> list[int]:
         raise ValueError(f"the scene's sampler has sample_count {count} (is $spp set to 0?): at least 1 sample "
                          "per pixel is needed")
     w, h = (int(x) for x in sensor.film().crop_size())
+    if w < 1 or h < 1:
+        raise ValueError(f"the scene's film is {w}x{h} pixels (is $res set to 0?): at least 1x1 is needed")
     return render_passes(w, h, count, integrator, available_memory())

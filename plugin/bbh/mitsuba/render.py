@@ -22,17 +22,17 @@ from pathlib import Path
 import numpy as np
 
 from ..data import mesh_dir, missing_mesh_message, scene_dir
+from ..image_marks import MARK_KEY, MARK_VALUE
+from ..mesh_files import check_obj, check_ply
 from ..names import ACCELS, BUILDERS, INTEGRATORS as BBH_INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
 from ..names import TWINS, check_name
+from ..params import check_flag, parse_bool
+from .scene_files import MESH_PREFIX, find_scene_file, resolve_params, xml_defaults
 from .scene_load import load_scene_edited
-from ..params import parse_bool
 from .scene_parts import scene_pieces
 from .shape_plugin import available as plugin_available, supports_variant
 from .variants import use_variant
 
-# A scene file's meshes/<file> that is not beside the scene is looked up in the mesh folder
-# (bbh.data.mesh_dir: bbh --meshes DIR or $BBH_MESH_DIR), its assets/<file> in the project scenes.
-MESH_PREFIX = "meshes"
 # Mitsuba's <integer>/<float>/<boolean>/<string> elements and how to read their values.
 _PARAM_TAGS = {"integer": int, "float": float, "boolean": None, "string": str}
 # Parameters of a Mitsuba integrator that mean the same for its twin.
@@ -60,14 +60,6 @@ class RenderResult:
                 "timings": self.timings}
 
 
-def _xml_defaults(root) -> dict:
-    return {d.get("name"): d.get("value") for d in root.findall("default")}
-
-
-def _resolve(value: str, values: dict) -> str:
-    return re.sub(r"\$(\w+)", lambda m: str(values.get(m.group(1), m.group(0))), value)
-
-
 def _read_param(tag: str, name: str, text: str, itype: str):
     where = f"integrator {itype}: parameter"
     if tag == "boolean" or (tag == "string" and name == "robust"):
@@ -93,18 +85,18 @@ def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> t
     """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved).
     With accel_params, the bbh_* accel settings (BBH_ACCEL_PARAMS) it sets, instead."""
     root = scene_root(path)
-    values = {**_xml_defaults(root), **{k: str(v) for k, v in defines.items()}}
+    values = {**xml_defaults(root), **{k: str(v) for k, v in defines.items()}}
     node = root.find("integrator")
     if node is None:
         return None, {}
-    itype = _resolve(node.get("type", ""), values)
+    itype = resolve_params(node.get("type", ""), values)
     wanted = set(BBH_ACCEL_PARAMS) if accel_params else _TWIN_PARAMS
     params = {}
     for child in node:
         if child.tag in _PARAM_TAGS and child.get("name") in wanted:
             name = child.get("name")
             try:
-                params[name] = _read_param(child.tag, name, _resolve(child.get("value", ""), values), itype)
+                params[name] = _read_param(child.tag, name, resolve_params(child.get("value", ""), values), itype)
             except ValueError as e:
                 raise ValueError(f"{path}: {e}") from None
     return itype, params
@@ -131,6 +123,8 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
     Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
     for_integrators: the scene is for the bbh_* integrators (which refuse instances and media)."""
+    for_integrators = check_flag(for_integrators, "for_integrators")
+    keep_builtin = check_flag(keep_builtin, "keep_builtin")
     path = Path(path)
     if path.is_dir():
         raise ValueError(f"{path} is a directory, not a scene file")
@@ -149,7 +143,10 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     if not scene.sensors():
         raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
     if for_integrators:
-        scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
+        try:
+            scene_pieces(scene)  # refuses instancing, media and curves here, before mi.render wraps the error
+        except ValueError as e:
+            raise ValueError(f"{path}: {e}") from None
     return mi, scene, edits
 
 
@@ -159,11 +156,11 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
         root = ET.parse(path).getroot()
     except ET.ParseError as e:
         raise ValueError(f"{path}: XML error: {e}") from None
-    values = {**_xml_defaults(root), **defines}
+    values = {**xml_defaults(root), **defines}
     for shape in root.iter("shape"):
         for s in shape.findall("string"):
             if s.get("name") == "filename":
-                rel = _resolve(s.get("value", ""), values)
+                rel = resolve_params(s.get("value", ""), values)
                 f = find_scene_file(path, rel)
                 if f is None:
                     f = path.parent / rel
@@ -173,28 +170,15 @@ def _check_meshes_exist(path: Path, defines: dict) -> None:
                             missing_mesh_message(Path(rel).name)
                     raise FileNotFoundError(f"{path}: shape '{shape.get('id', shape.get('type'))}' refers to "
                                             f"missing mesh file {f}{hint}")
-                if shape.get("type") == "ply":
-                    # Mitsuba's "invalid PLY header" is lost on the way to Python (its message
-                    # quotes the file's bytes, which are not UTF-8): checked here instead.
-                    with open(f, "rb") as fh:
-                        head = fh.read(4)
-                    if head.rstrip(b"\r\n") != b"ply" and not head.startswith(b"ply\n") and \
-                            not head.startswith(b"ply\r"):
-                        raise ValueError(f"{path}: shape '{shape.get('id', 'ply')}': {f}: invalid PLY header "
-                                         "(the file does not start with 'ply')")
-
-
-def find_scene_file(scene_path: Path, rel: str) -> Path | None:
-    """Where Mitsuba will find a file the scene names: beside the scene, else a meshes/... file in
-    the mesh folder and any other in the project scenes' folder; None if nowhere."""
-    rel_path = Path(rel)
-    candidates = [Path(scene_path).parent / rel_path]
-    if not rel_path.is_absolute():
-        if rel_path.parts[:1] == (MESH_PREFIX,):
-            candidates.append(mesh_dir().joinpath(*rel_path.parts[1:]))
-        else:
-            candidates.append(scene_dir() / rel_path)
-    return next((c for c in candidates if c.is_file()), None)
+                # Mitsuba's own errors for these files hide the cause (its "invalid PLY header"
+                # quotes the file's bytes, which are not UTF-8, and is lost on the way to Python;
+                # a PLY without faces fails in a Dr.Jit kernel): checked here instead.
+                check = {"ply": check_ply, "obj": check_obj}.get(resolve_params(shape.get("type", ""), values))
+                if check is not None:
+                    try:
+                        check(f)
+                    except ValueError as e:
+                        raise ValueError(f"{path}: shape '{shape.get('id', shape.get('type'))}': {e}") from None
 
 
 def _mesh_root() -> Path:
@@ -239,7 +223,7 @@ def make_integrator(mi, name: str, params: dict, accel="bbh", traversal=SCENE_TR
                     robust=False):
     d = {"type": name, **params}
     if name in BBH_INTEGRATORS:
-        d.update(accel=accel, traversal=traversal, builder=builder, robust=bool(robust))
+        d.update(accel=accel, traversal=traversal, builder=builder, robust=check_flag(robust, "robust"))
     return mi.load_dict(d)
 
 
@@ -304,6 +288,9 @@ def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_r
     the plugin route, Mitsuba's built-in rectangles and cubes stay its own meshes."""
     from .preflight import check_seed, check_spp
 
+    if robust is not None:
+        robust = check_flag(robust, "robust")
+    native_builtins = check_flag(native_builtins, "native_builtins")
     path = Path(path)
     check_spp(spp, "spp")
     check_seed(seed)
@@ -387,11 +374,19 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
     if accel != "bbh":
         parts["mesh BBH"] = "left out: accel=mitsuba (Mitsuba's own meshes and Embree)"
     elif edits.wrapped:
-        tris = sum(int(s.effective_primitive_count()) for s in scene.shapes() if s.class_name() == "BBHShape")
+        ours = {sid for sid, _ in edits.wrapped}  # not the scene's own bbh shapes
+        tris = sum(int(s.effective_primitive_count()) for s in scene.shapes()
+                   if s.class_name() == "BBHShape" and s.id() in ours)
         parts["mesh BBH"] = (f"used: {len(edits.wrapped)} bbh shapes wrapping {edits.mesh_count} meshes "
                              f"({tris} triangles), builder {builder}, traversal {traversal}")
-    else:
+    elif not edits.own_bbh:
         parts["mesh BBH"] = "left out: the scene has no meshes"
+    if edits.own_bbh:
+        own = (f"kept as written: {len(edits.own_bbh)} ({', '.join(edits.own_bbh)}), traced by the BBH with "
+               "their own parameters")
+        if accel != "bbh":
+            own += " (accel=mitsuba leaves the scene's own bbh shapes as they are)"
+        parts["scene's bbh shapes"] = own
     from .scene_load import MERGEABLE_PLUGINS
 
     others = sorted(set(edits.native_shapes) - MERGEABLE_PLUGINS)
@@ -454,12 +449,14 @@ def _channel_names(film, count: int) -> list:
 
 
 def write_outputs(result: RenderResult, exr_path, png_path=None):
-    """The image as EXR (all channels, float32) and, tonemapped (sRGB, clipped), as PNG."""
+    """The image as EXR (all channels, float32) and, tonemapped (sRGB, clipped), as PNG; both
+    carry bbh's mark (bbh.image_marks), which tells a later `bbh render` it may replace them."""
     import mitsuba as mi
 
     exr_path = Path(exr_path)
     exr_path.parent.mkdir(parents=True, exist_ok=True)
     bmp = mi.Bitmap(result.image, mi.Bitmap.PixelFormat.MultiChannel, result.channels)
+    bmp.metadata()[MARK_KEY] = MARK_VALUE
     bmp.write(str(exr_path))
     png_path = Path(png_path) if png_path else exr_path.with_suffix(".png")
     image = result.image
@@ -476,5 +473,5 @@ def write_png(rgb: np.ndarray, path) -> Path:
     srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    mpimg.imsave(str(path), np.clip(srgb, 0, 1))
+    mpimg.imsave(str(path), np.clip(srgb, 0, 1), metadata={MARK_KEY: MARK_VALUE})
     return path

@@ -4,7 +4,8 @@
   mesh's BSDF, area emitter and media moved onto the `bbh` shape, so that whatever integrator the
   scene names traces its meshes through the BBH. Built-in rectangles and cubes sharing a BSDF
   (and carrying nothing else) go into one `bbh` shape, as Mitsuba's own mesh merging would put
-  them into one Embree geometry.
+  them into one Embree geometry. The scene's own `<shape type="bbh">` are kept as written
+  (their nested meshes, parameters and BSDFs untouched).
 - film size and sample count overrides that work on every scene, not only on scenes that size
   their film with `$res`.
 
@@ -30,6 +31,7 @@ class SceneEdits:
     """What was changed before instantiation (for the CLI's parts table)."""
     wrapped: list = field(default_factory=list)   # (bbh shape id, [mesh ids])
     native_shapes: list = field(default_factory=list)  # plugin names of shapes left to Mitsuba
+    own_bbh: list = field(default_factory=list)   # ids of the scene's own <shape type="bbh">, kept as written
     film: tuple | None = None                     # (width, height) after overrides
     spp: int | None = None
 
@@ -67,6 +69,8 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
         if node.type != mi.ObjectType.Shape:
             continue
         plugin = node.props.plugin_name()
+        if plugin == "bbh":
+            continue  # the scene's own bbh shape (own_bbh_shapes): kept as written
         if plugin not in MESH_PLUGINS or (keep_builtin and plugin in MERGEABLE_PLUGINS):
             if plugin not in ("shapegroup", "instance", "bbh"):
                 edits.native_shapes.append(plugin)
@@ -74,6 +78,8 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
         owners = [(p, k) for p, k in parents.get(i, []) if nodes[p].type in (mi.ObjectType.Scene, mi.ObjectType.Shape)]
         if len(owners) != 1:
             continue  # referenced from several places (or none): leave it to Mitsuba
+        if nodes[owners[0][0]].props.plugin_name() == "bbh":
+            continue  # the mesh of the scene's own bbh shape: that shape is kept as it is
         parent, key = owners[0]
         mesh_props = node.props
         moved = [(k, c) for k, c in _refs(mesh_props, mi) if nodes[c].type in moved_types]
@@ -112,6 +118,12 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
             groups[group_key] = (new_index, members)
         edits.wrapped.append((mesh_id, members))
     return edits
+
+
+def own_bbh_shapes(mi, state) -> list:
+    """Ids of the scene's own <shape type="bbh"> (anonymous ones by their node index)."""
+    return [node.props.id() or f"bbh_{i}" for i, node in enumerate(state.nodes)
+            if node.type == mi.ObjectType.Shape and node.props.plugin_name() == "bbh"]
 
 
 def _override_film(mi, state, res) -> tuple | None:
@@ -161,6 +173,7 @@ def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=N
     edits.film = _override_film(mi, state, res)
     edits.spp = _override_spp(mi, state, spp)
     mi.parser.transform_all(config, state)
+    edits.own_bbh = own_bbh_shapes(mi, state)  # before the wrappers join them
     if bbh_shapes is not None:
         wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin)
         edits.wrapped, edits.native_shapes = wrapped.wrapped, wrapped.native_shapes

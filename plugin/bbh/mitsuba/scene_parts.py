@@ -32,6 +32,23 @@ def _shape_label(shape) -> str:
     return f"{shape.class_name()} '{sid}'" if sid else shape.class_name()
 
 
+def _check_traceable(shape, label: str) -> None:
+    """The bbh_* integrators trace an analytic shape with its own ray_intersect_preliminary;
+    Mitsuba's curves (bsplinecurve, linearcurve) have none outside Embree and OptiX. Probed on
+    a one-lane ray (nothing is evaluated), refused with an error naming the shape."""
+    import mitsuba as mi
+
+    ray = mi.Ray3f(mi.Point3f(0.0, 0.0, 0.0), mi.Vector3f(0.0, 0.0, 1.0))
+    try:
+        shape.ray_intersect_preliminary(ray)
+    except RuntimeError as e:
+        if "not implemented" not in str(e):
+            raise
+        raise ValueError(f"shape {label}: the bbh_* integrators cannot trace it (Mitsuba intersects this shape "
+                         "type only inside Embree/OptiX); render it with Mitsuba's own integrators (bbh render "
+                         "without --integrator bbh_*)") from None
+
+
 def scene_pieces(scene) -> ScenePieces:
     """Sorts the scene's shapes; ValueError for instancing and participating media."""
     pieces = ScenePieces(emitter_count=len(scene.emitters()))
@@ -48,6 +65,7 @@ def scene_pieces(scene) -> ScenePieces:
             pieces.meshes.append((index, shape))
             pieces.triangle_count += shape.face_count()
         else:
+            _check_traceable(shape, label)
             pieces.analytic.append((index, shape))
     for sensor in scene.sensors():
         if sensor.get_medium() is not None:
