@@ -7,6 +7,10 @@ from dataclasses import dataclass, field
 
 # Mitsuba shape classes that hold other shapes; the BBH sees world-space triangles only.
 _INSTANCING_CLASSES = ("Instance", "ShapeGroup")
+# A scene's own bbh shapes report is_mesh() (so that Mitsuba's projective integrators treat
+# them as meshes) but have no mesh buffers: they are traced by their own routine, as analytic
+# shapes are.
+BBH_SHAPE_CLASS = "BBHShape"
 
 
 @dataclass
@@ -32,6 +36,23 @@ def _shape_label(shape) -> str:
     return f"{shape.class_name()} '{sid}'" if sid else shape.class_name()
 
 
+def _check_traceable(shape, label: str) -> None:
+    """The bbh_* integrators trace an analytic shape with its own ray_intersect_preliminary;
+    Mitsuba's curves (bsplinecurve, linearcurve) have none outside Embree and OptiX. Probed on
+    a one-lane ray (nothing is evaluated), refused with an error naming the shape."""
+    import mitsuba as mi
+
+    ray = mi.Ray3f(mi.Point3f(0.0, 0.0, 0.0), mi.Vector3f(0.0, 0.0, 1.0))
+    try:
+        shape.ray_intersect_preliminary(ray)
+    except RuntimeError as e:
+        if "not implemented" not in str(e):
+            raise
+        raise ValueError(f"shape {label}: the bbh_* integrators cannot trace it (Mitsuba intersects this shape "
+                         "type only inside Embree/OptiX); render it with Mitsuba's own integrators (bbh render "
+                         "without --integrator bbh_*)") from None
+
+
 def scene_pieces(scene) -> ScenePieces:
     """Sorts the scene's shapes; ValueError for instancing and participating media."""
     pieces = ScenePieces(emitter_count=len(scene.emitters()))
@@ -44,10 +65,11 @@ def scene_pieces(scene) -> ScenePieces:
             if getattr(shape, f"{side}_medium")() is not None:
                 raise ValueError(f"shape {label}: participating media ({side} medium) are not supported by the "
                                  "BBH integrators (surfaces only); remove the medium or use Mitsuba's volpath")
-        if shape.is_mesh():
+        if shape.is_mesh() and shape.class_name() != BBH_SHAPE_CLASS:
             pieces.meshes.append((index, shape))
             pieces.triangle_count += shape.face_count()
         else:
+            _check_traceable(shape, label)
             pieces.analytic.append((index, shape))
     for sensor in scene.sensors():
         if sensor.get_medium() is not None:
