@@ -15,6 +15,23 @@ import threading
 
 GRACE_SECONDS = 3.0
 INTERRUPTED = 130  # 128 + SIGINT, as a shell reports it
+# Set while the main thread only waits in Python (on Dask tasks): Ctrl-C reaches it at once, and
+# its clean-up (cancelling tasks, closing a cluster, writing the partial results) may take longer
+# than the grace period, so the watcher leaves it to finish.
+_RESPONSIVE = threading.Event()
+
+
+@contextlib.contextmanager
+def responsive(active: bool = True):
+    """Marks the body as one whose main thread sees KeyboardInterrupt promptly."""
+    if not active:
+        yield
+        return
+    _RESPONSIVE.set()
+    try:
+        yield
+    finally:
+        _RESPONSIVE.clear()
 
 
 @contextlib.contextmanager
@@ -41,7 +58,7 @@ def stop_within_grace(command: str, grace: float = GRACE_SECONDS):
                 return
             if not data:  # the write end was closed: the command is over
                 return
-            if signal.SIGINT in data and not finished.wait(grace):
+            if signal.SIGINT in data and not _RESPONSIVE.is_set() and not finished.wait(grace):
                 sys.stderr.write(f"\nbbh {command}: interrupted\n")
                 sys.stderr.flush()
                 os._exit(INTERRUPTED)

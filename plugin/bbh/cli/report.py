@@ -70,7 +70,9 @@ def run(args) -> int:
 
     check_engine_args(args)
     argv = ["report"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "report" else None
-    with _stdout_to_stderr(args.json):
+    from .interrupts import responsive
+
+    with _stdout_to_stderr(args.json), responsive(args.scheduler is not None or args.workers is not None):
         results = build_report(args.out, quick=args.quick, sections=sections, gpu_json=args.gpu_json,
                                seed=args.seed, progress=not args.no_progress, argv=argv, force=args.force,
                                scheduler=args.scheduler, workers=args.workers, ship_data=args.ship_data,

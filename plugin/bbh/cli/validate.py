@@ -82,9 +82,12 @@ def run(args) -> int:
                         warmup=not args.no_warmup)
     argv = ["validate"] + sys.argv[2:] if len(sys.argv) > 1 and sys.argv[1] == "validate" else None
     meta = header(argv)
-    data = validate(args.paths, args.out, settings, integrators=args.integrators, meta=meta, scheduler=args.scheduler,
-                    workers=args.workers, ship_data=args.ship_data, fresh=args.fresh, force=args.force,
-                    progress=not args.no_progress and not args.json)
+    from .interrupts import responsive
+
+    with responsive(args.scheduler is not None or args.workers is not None):  # waits on Dask, not inside a render
+        data = validate(args.paths, args.out, settings, integrators=args.integrators, meta=meta,
+                        scheduler=args.scheduler, workers=args.workers, ship_data=args.ship_data, fresh=args.fresh,
+                        force=args.force, progress=not args.no_progress and not args.json)
     status = 1 if data["counts"]["worse"] else 0
     if data["engine"].get("interrupted"):
         print(f"bbh validate: interrupted; {data['done']} of {data['planned']} rows in {args.out / 'summary.json'}",
