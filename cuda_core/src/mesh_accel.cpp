@@ -114,6 +114,7 @@ struct MeshAccel::Impl {
 MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t* faces, size_t face_count,
                      const MeshAccelParams& params)
     : impl_(std::make_unique<Impl>()) {
+    if (const char* problem = environment_problem(); *problem) throw std::invalid_argument(problem);
     const BuilderKind builder = builder_from_name(params.builder);  // throws naming the bad name
     const int traversal = traversal_from_name(params.traversal);
     if (traversal < 0)
