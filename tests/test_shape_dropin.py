@@ -15,6 +15,8 @@ import bbh.mitsuba  # noqa: F401  (makes the plugin loadable)
 import drjit as dr
 import mitsuba as mi
 
+from bbh.mitsuba.scene_load import GROUP_ID
+
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
 SUZANNE = str(SCENES_DIR / "meshes" / "suzanne.obj")
 SKY = str(SCENES_DIR / "assets" / "sky.exr")
@@ -31,11 +33,14 @@ def llvm():
 
 
 def _scene(kind: str, integrator=None, res=16, spp=8, textured_light=False, **bbh_params):
-    """Suzanne under a rectangular area light and a point light, as meshes or as bbh shapes.
-    The point light comes first: Mitsuba's loader moves meshes behind the other children, and
-    with this order both scenes list their emitters alike (same seed, same samples)."""
+    """Suzanne under a rectangular area light and a point light, as meshes ('mesh'), as bbh
+    shapes ('bbh') or as bbh shapes traced through one group BBH ('group', as `bbh render`
+    loads scenes). The point light comes first: Mitsuba's loader moves meshes behind the other
+    children, and with this order all three list their emitters alike (same seed, same samples)."""
     def shape(mesh, **extra):
-        return {"type": "bbh", "mesh": mesh, **bbh_params, **extra} if kind == "bbh" else dict(mesh, **extra)
+        if kind == "mesh":
+            return dict(mesh, **extra)
+        return {"type": "bbh", "mesh": mesh, **bbh_params, **extra, **({"group_member": True} if kind == "group" else {})}
 
     radiance = {"type": "bitmap", "filename": SKY} if textured_light else {"type": "rgb", "value": 4.0}
     return mi.load_dict({
@@ -51,6 +56,8 @@ def _scene(kind: str, integrator=None, res=16, spp=8, textured_light=False, **bb
                      bsdf={"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.4, 0.3]}}),
         "light": shape({"type": "rectangle", "to_world": T().translate([0, 2.5, 0]).rotate([1, 0, 0], 90).scale(0.8)},
                        emitter={"type": "area", "radiance": radiance}),
+        **({GROUP_ID: {"type": "bbh", **bbh_params, "a": {"type": "ref", "id": "obj"}, "b": {"type": "ref", "id": "light"}}}
+           if kind == "group" else {}),
     })
 
 
@@ -69,10 +76,11 @@ def _bbh_shape(scene, sid="obj"):
 
 # ---------------------------------------------------------------------------------- keys
 
+@pytest.mark.parametrize("kind", ["bbh", "group"])
 @pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
-def test_traverse_lists_the_meshes_keys_with_their_flags(variant):
+def test_traverse_lists_the_meshes_keys_with_their_flags(variant, kind):
     mi.set_variant(variant)
-    ours, theirs = mi.traverse(_scene("bbh")), mi.traverse(_scene("mesh"))
+    ours, theirs = mi.traverse(_scene(kind)), mi.traverse(_scene("mesh"))
     assert sorted(ours.keys()) == sorted(theirs.keys())
     for key in ("obj.vertex_positions", "obj.faces", "obj.vertex_normals", "obj.vertex_texcoords", "light.to_world"):
         assert key in ours.keys()
@@ -126,22 +134,27 @@ def _edit_drop(params):  # fewer faces
     params["obj.faces"] = mi.UInt32(_faces(params)[: len(_faces(params)) // 3].ravel())
 
 
+@pytest.mark.parametrize("kind", ["bbh", "group"])
 @pytest.mark.parametrize("edit, update", [(_edit_move, "refitted"), (_edit_light, "refitted"),
                                           (_edit_flip_half, "rebuilt"), (_edit_drop, "rebuilt")])
-def test_edits_are_traced_as_on_the_mesh(edit, update):
-    scenes = {kind: _scene(kind, res=24) for kind in ("bbh", "mesh")}
-    before = _render(scenes["bbh"])
+def test_edits_are_traced_as_on_the_mesh(edit, update, kind):
+    scenes = {k: _scene(k, res=24) for k in (kind, "mesh")}
+    before = _render(scenes[kind])
     for scene in scenes.values():
         params = mi.traverse(scene)
         edit(params)
         params.update()
-    ours, theirs = _render(scenes["bbh"]), _render(scenes["mesh"])
+    ours, theirs = _render(scenes[kind]), _render(scenes["mesh"])
     assert _mean_rel(ours, theirs) <= MEAN_REL_MAX
     assert _mean_rel(before, theirs) > 100 * MEAN_REL_MAX  # the edit shows
-    sid = "light" if edit is _edit_light else "obj"
-    assert f"last update = {update}" in str(_bbh_shape(scenes["bbh"], sid))
-    assert np.allclose(np.array(scenes["bbh"].bbox().min), np.array(scenes["mesh"].bbox().min))
-    assert np.allclose(np.array(scenes["bbh"].bbox().max), np.array(scenes["mesh"].bbox().max))
+    if kind == "bbh":
+        sid = "light" if edit is _edit_light else "obj"
+        assert f"last update = {update}" in str(_bbh_shape(scenes[kind], sid))
+    else:  # the members' own trees are never built: the group's follows
+        assert f"group's last update = {update}" in str(_bbh_shape(scenes[kind]))
+        assert "own BBH = not built" in str(_bbh_shape(scenes[kind]))
+    assert np.allclose(np.array(scenes[kind].bbox().min), np.array(scenes["mesh"].bbox().min))
+    assert np.allclose(np.array(scenes[kind].bbox().max), np.array(scenes["mesh"].bbox().max))
 
 
 def test_area_light_follows_its_edit():
@@ -257,13 +270,14 @@ def _agreement(a, b):
     return np.corrcoef(a, b)[0, 1], np.linalg.norm(a - b) / np.linalg.norm(b)
 
 
-@pytest.mark.parametrize("integrator", ["direct_projective", "prb_projective"])
-def test_geometry_gradients_match_the_mesh(integrator):
-    ours, theirs = _translated("bbh", integrator, "forward"), _translated("mesh", integrator, "forward")
+@pytest.mark.parametrize("integrator, kind", [("direct_projective", "bbh"), ("prb_projective", "bbh"),
+                                              ("direct_projective", "group")])
+def test_geometry_gradients_match_the_mesh(integrator, kind):
+    ours, theirs = _translated(kind, integrator, "forward"), _translated("mesh", integrator, "forward")
     assert np.abs(theirs).max() > 0
     corr, rel_l2 = _agreement(ours, theirs)
     assert corr >= 0.98 and rel_l2 <= 0.1
-    g_ours, g_theirs = _translated("bbh", integrator, "reverse"), _translated("mesh", integrator, "reverse")
+    g_ours, g_theirs = _translated(kind, integrator, "reverse"), _translated("mesh", integrator, "reverse")
     assert abs(g_theirs) > 0 and abs(g_ours - g_theirs) <= 0.1 * abs(g_theirs)
 
 
@@ -285,12 +299,13 @@ def test_interior_gradients_match_the_mesh(integrator):
     assert corr >= 0.98 and rel_l2 <= 0.1
 
 
+@pytest.mark.parametrize("kind", ["bbh", "group"])
 @pytest.mark.parametrize("flags", [mi.RayFlags.All, mi.RayFlags.All | mi.RayFlags.FollowShape,
                                    mi.RayFlags.All | mi.RayFlags.DetachShape])
-def test_ray_flags_act_as_on_the_mesh(flags):
+def test_ray_flags_act_as_on_the_mesh(flags, kind):
     """d t, d p and d uv of rays hitting Suzanne as it moves: the same for the mesh and the bbh shape."""
     out = []
-    for kind in ("bbh", "mesh"):
+    for kind in (kind, "mesh"):
         scene = _scene(kind)
         params = mi.traverse(scene)
         p0 = dr.unravel(mi.Point3f, params["obj.vertex_positions"])
@@ -348,6 +363,51 @@ def test_every_integrator_renders_bbh_shapes_as_meshes(name, params):
     theirs = _render(_scene("mesh", integrator, res=8, spp=4, textured_light=textured))
     assert ours.shape == theirs.shape and np.isfinite(ours).all()
     assert _mean_rel(ours, theirs) <= MEAN_REL_MAX
+
+
+@pytest.mark.parametrize("name, params", [i for i in INTEGRATORS if i[0] in ("path", "volpath", "ptracer", "prb",
+                                                                             "direct_projective", "aov")],
+                         ids=lambda x: x if isinstance(x, str) else "")
+def test_integrators_render_grouped_bbh_shapes_as_meshes(name, params):
+    integrator = {"type": name, **params}
+    textured = name in ("path", "ptracer")
+    ours = _render(_scene("group", integrator, res=8, spp=4, textured_light=textured))
+    theirs = _render(_scene("mesh", integrator, res=8, spp=4, textured_light=textured))
+    assert _mean_rel(ours, theirs) <= MEAN_REL_MAX
+
+
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+def test_a_group_is_what_embree_sees_and_its_members_what_the_integrators_see(variant):
+    mi.set_variant(variant)
+    scene = _scene("group")
+    by_class = {}
+    for s in scene.shapes():
+        by_class.setdefault(s.class_name(), []).append(s)
+    assert len(by_class["BBHGroup"]) == 1 and len(by_class["BBHShape"]) == 2
+    assert [s.primitive_count() for s in by_class["BBHShape"]] == [0, 0] and by_class["BBHGroup"][0].primitive_count() == 1
+    ray = mi.Ray3f(mi.Point3f(0.05, 0.1, 3.0), mi.Vector3f(0, 0, -1))
+    pi = scene.ray_intersect_preliminary(ray)
+    si = scene.ray_intersect(ray)
+    if variant.startswith("llvm"):
+        assert bool(dr.all(pi.shape == mi.ShapePtr(by_class["BBHGroup"][0])))
+        assert bool(dr.all(si.shape == mi.ShapePtr(_bbh_shape(scene, "obj"))))
+    else:
+        assert pi.shape.class_name() == "BBHGroup" and si.shape.id() == "obj"
+    assert "group = yes" in str(_bbh_shape(scene))
+
+
+def test_bbh_render_groups_the_scenes_meshes_with_the_same_image():
+    from bbh.mitsuba.render import load_scene
+
+    path = SCENES_DIR / "cbox.xml"
+    images = {}
+    for group in (True, False):
+        _, scene, edits = load_scene(path, "llvm_ad_rgb", res=24, spp=8, bbh_shapes={}, for_integrators=False,
+                                     group_meshes=group)
+        assert edits.grouped == (len(edits.wrapped) if group else 0) and len(edits.wrapped) >= 5
+        assert any(s.class_name() == "BBHGroup" for s in scene.shapes()) == group
+        images[group] = _render(scene)
+    assert _mean_rel(images[True], images[False]) <= MEAN_REL_MAX
 
 
 def test_stokes_renders_bbh_shapes_in_a_polarized_variant():

@@ -20,9 +20,11 @@
 #include <unordered_map>
 #include <vector>
 
+#include <mutex>
+
 #include "mesh_accel.h"
 #include "mesh_parameters.h"
-#include "ray_lanes.h"
+#include "traced_shape.h"
 
 NAMESPACE_BEGIN(mitsuba)
 
@@ -103,15 +105,19 @@ Only the scalar and llvm variants: Mitsuba's OptiX pipeline cannot call a custom
 variants render through the project's ``bbh_*`` integrators.
 */
 
+template <typename Float, typename Spectrum> class BBHGroup;
+
 template <typename Float, typename Spectrum>
-class BBHShape final : public Shape<Float, Spectrum> {
+class BBHShape final : public TracedShape<Float, Spectrum> {
 public:
-    MI_IMPORT_BASE(Shape, m_to_world, m_is_instance, m_bsdf, m_emitter, m_interior_medium, m_exterior_medium,
-                   m_shape_type, m_discontinuity_types, initialize, mark_dirty)
+    MI_IMPORT_BASE(TracedShape, m_to_world, m_is_instance, m_bsdf, m_emitter, m_interior_medium, m_exterior_medium,
+                   m_shape_type, m_discontinuity_types, initialize, mark_dirty, is_tagged, hit_triangle)
     MI_IMPORT_TYPES(Mesh, BSDF, Medium)
     using typename Base::ScalarIndex;
     using typename Base::ScalarSize;
     using Index = typename Base::Index;
+    using Group = BBHGroup<Float, Spectrum>;
+    friend Group;
 
     BBHShape(const Properties &props) : Base(props) {
         m_mesh = nested_or_loaded_mesh(props);
@@ -122,20 +128,20 @@ public:
         m_shape_type = ShapeType::Mesh;
         m_discontinuity_types = m_mesh->silhouette_discontinuity_types();
         record_attribute_sizes();
-        HostMesh host = host_mesh();
-        try {
-            m_accel = std::make_unique<bbh::MeshAccel>(host.vertices.data(), host.vertex_count(), host.faces.data(),
-                                                       host.face_count(), m_params);
-        } catch (const std::invalid_argument &e) {
-            Throw("bbh shape \"%s\": %s", m_mesh->id(), e.what());
-        }
+        // A member of a group (bbh_group.h) is traced by the group's BBH: its own is built only
+        // if it is traced on its own.
+        if (!props.get<bool>("group_member", false))
+            accel();
+        else
+            check_mesh_for_the_core();
         initialize();
     }
 
     // ------------------------------------------------------------------ geometry
     ScalarBoundingBox3f bbox() const override { return m_mesh->bbox(); }
     ScalarBoundingBox3f bbox(ScalarIndex) const override { return m_mesh->bbox(); }
-    ScalarSize primitive_count() const override { return 1; }
+    // A group's member offers Embree nothing to call back: the group traces its triangles.
+    ScalarSize primitive_count() const override { return m_group ? 0 : 1; }
     ScalarSize effective_primitive_count() const override { return m_mesh->face_count(); }
     Float surface_area() const override { return m_mesh->surface_area(); }
     bool has_flipped_normals() const override { return m_mesh->has_flipped_normals(); }
@@ -155,50 +161,12 @@ public:
     }
 
     // ------------------------------------------------------------------ ray tracing
-    // A hit's triangle travels back through Embree in prim_uv.x, tagged by prim_uv.y (see the
-    // docstring): Embree keeps only t and prim_uv of a user shape.
-    static constexpr float kTriangleInUvTag = -1.f;
-
-    template <typename FloatP, typename Ray3fP>
-    std::tuple<dr::mask_t<FloatP>, FloatP, Point<FloatP, 2>, dr::uint32_array_t<FloatP>, dr::uint32_array_t<FloatP>>
-    ray_intersect_preliminary_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
-        using UInt32P = dr::uint32_array_t<FloatP>;
-        RayLanes<FloatP> lanes(ray, active);
-        float t[kLanes], u[kLanes], v[kLanes];
-        int32_t prim[kLanes];
-        for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
-            bbh::RayPacket packet = lanes.packet(begin);
-            m_accel->intersect(packet, bbh::PacketHits{t, u, v, prim});  // inactive lanes: misses
-            lanes.scatter_hits(begin, packet.count, t, prim);
-        }
-        FloatP t_out = lanes.template result<FloatP>(RayLanes<FloatP>::T);
-        FloatP prim_f = lanes.template result<FloatP>(RayLanes<FloatP>::PRIM);
-        dr::mask_t<FloatP> valid = active && (prim_f >= 0.f);
-        FloatP tri = dr::select(valid, prim_f, 0.f);
-        return { valid, dr::select(valid, t_out, dr::Infinity<FloatP>), Point<FloatP, 2>(tri, kTriangleInUvTag),
-                 UInt32P((uint32_t) -1), UInt32P(tri) };
-    }
-
-    template <typename FloatP, typename Ray3fP>
-    dr::mask_t<FloatP> ray_test_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
-        RayLanes<FloatP> lanes(ray, active);
-        bool hit[kLanes];
-        for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
-            bbh::RayPacket packet = lanes.packet(begin);
-            m_accel->occluded(packet, hit);
-            for (int i = 0; i < packet.count; ++i)
-                lanes.col[RayLanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
-        }
-        return active && (lanes.template result<FloatP>(RayLanes<FloatP>::T) > 0.f);
-    }
-
-    MI_SHAPE_DEFINE_RAY_INTERSECT_METHODS()
-
     SurfaceInteraction3f compute_surface_interaction(const Ray3f &ray, const PreliminaryIntersection3f &pi,
                                                      uint32_t ray_flags, uint32_t recursion_depth,
                                                      Mask active) const override {
         MI_MASK_ARGUMENT(active);
-        if (!m_is_instance && recursion_depth > 0)
+        // A group hands its hits on one level down; instances may too.
+        if (!m_is_instance && recursion_depth > (m_group ? 1u : 0u))
             return dr::zeros<SurfaceInteraction3f>();
 
         // Ours (through Embree): the triangle in prim_uv.x, its barycentrics rebuilt from the
@@ -206,8 +174,8 @@ public:
         // detached as Embree's are for a mesh: the mesh itself re-intersects the triangle where
         // the geometry or the ray carry gradients. Mitsuba's form (the projective integrators
         // build it): the triangle in prim_index, barycentrics in prim_uv.
-        Mask tagged = pi.prim_uv.y() == kTriangleInUvTag;  // never a barycentric
-        UInt32 tri = dr::select(tagged, UInt32(dr::detach(pi.prim_uv.x())), pi.prim_index);
+        Mask tagged = is_tagged(pi);
+        UInt32 tri = hit_triangle(pi, tagged);
         Vector3u fi = m_mesh->face_indices(tri, active);
         Point3f p0 = dr::detach(m_mesh->vertex_position(fi[0], active)),
                 p1 = dr::detach(m_mesh->vertex_position(fi[1], active)),
@@ -324,9 +292,14 @@ public:
             if (!geometry_key.empty()) {
                 const HostMesh host = host_mesh();
                 checked(geometry_key, [&] {
-                    m_last_update = m_accel->update(host.vertices.data(), host.vertex_count(), host.faces.data(),
-                                                    host.face_count(), edited("faces"));
+                    if (m_accel)
+                        m_last_update = m_accel->update(host.vertices.data(), host.vertex_count(), host.faces.data(),
+                                                        host.face_count(), edited("faces"));
+                    else
+                        bbh::check_vertices(host.vertices.data(), host.vertex_count());
                 });
+                if (m_group)
+                    m_group->member_changed(edited("faces"));
                 mark_dirty();
             }
             record_attribute_sizes();
@@ -340,11 +313,18 @@ public:
             << "  mesh = " << m_mesh->id() << " (" << m_mesh->face_count() << " triangles)," << std::endl
             << "  builder = \"" << m_params.builder << "\", traversal = \"" << m_params.traversal
             << "\", robust = " << (m_params.robust ? "true" : "false") << "," << std::endl
-            << "  nodes = " << m_accel->node_count() << ", depth = " << m_accel->depth()
-            << ", memory = " << m_accel->memory_bytes() << " bytes," << std::endl
-            << "  last update = " << (m_last_update.seconds == 0.0 ? "none" : m_last_update.rebuilt ? "rebuilt" : "refitted")
-            << ", SAH cost = " << m_accel->sah_cost() << std::endl
-            << "]";
+            << "  group = " << (m_group ? "yes (traced by the group's BBH)" : "no") << "," << std::endl;
+        if (m_accel)
+            oss << "  nodes = " << m_accel->node_count() << ", depth = " << m_accel->depth()
+                << ", memory = " << m_accel->memory_bytes() << " bytes," << std::endl
+                << "  last update = "
+                << (m_last_update.seconds == 0.0 ? "none" : m_last_update.rebuilt ? "rebuilt" : "refitted")
+                << ", SAH cost = " << m_accel->sah_cost() << std::endl;
+        else
+            oss << "  own BBH = not built (never traced on its own)" << std::endl;
+        if (m_group)
+            oss << "  group's last update = " << m_group->last_update_kind() << std::endl;
+        oss << "]";
         return oss.str();
     }
 
@@ -361,8 +341,36 @@ public:
     MI_DECLARE_CLASS(BBHShape)
     MI_TRAVERSE_CB(Base, m_mesh)
 
+protected:
+    // Its own BBH, built on first use (a group's member is traced by the group's).
+    const bbh::MeshAccel &accel() const override {
+        std::call_once(m_accel_once, [this] {
+            const HostMesh host = host_mesh();
+            try {
+                m_accel = std::make_unique<bbh::MeshAccel>(host.vertices.data(), host.vertex_count(), host.faces.data(),
+                                                           host.face_count(), m_params);
+            } catch (const std::invalid_argument &e) {
+                Throw("bbh shape \"%s\": %s", m_mesh->id(), e.what());
+            }
+        });
+        return *m_accel;
+    }
+
 private:
-    static constexpr int kLanes = bbh::RayPacket::kMaxLanes;
+    // What MeshAccel would refuse, refused when a member is loaded.
+    void check_mesh_for_the_core() const {
+        const HostMesh host = host_mesh();
+        try {
+            bbh::check_vertices(host.vertices.data(), host.vertex_count());
+            bbh::check_faces(host.faces.data(), host.face_count(), host.vertex_count());
+        } catch (const std::invalid_argument &e) {
+            Throw("bbh shape \"%s\": %s", m_mesh->id(), e.what());
+        }
+    }
+
+    // Called by the group that traces this shape's triangles (bbh_group.h).
+    void join_group(Group *group) { m_group = group; }
+    const Mesh *mesh() const { return m_mesh.get(); }
 
     SilhouetteSample3f ours(SilhouetteSample3f ss) const {
         ss.shape = this;
@@ -554,15 +562,27 @@ private:
 
     ref<Mesh> m_mesh;
     bbh::MeshAccelParams m_params;
-    std::unique_ptr<bbh::MeshAccel> m_accel;
+    mutable std::unique_ptr<bbh::MeshAccel> m_accel;
+    mutable std::once_flag m_accel_once;
+    Group *m_group = nullptr;
     bbh::MeshAccelUpdate m_last_update;
     std::unordered_map<std::string, AttributeSize> m_attribute_sizes;  // the mesh's attributes
 };
+
+NAMESPACE_END(mitsuba)
+
+#include "bbh_group.h"
+
+NAMESPACE_BEGIN(mitsuba)
 
 // Registered for the CPU variants only. Mitsuba's OptiX pipeline builds hit programs for its
 // own shape types alone, so a cuda variant gets an error that points at the route that works.
 template <typename Float, typename Spectrum>
 ref<Object> make_bbh_shape(void *, const Properties &props) {
+    // A bbh shape whose nested objects are bbh shapes is a group of them (bbh_group.h).
+    for (auto &prop : props.objects())
+        if (prop.template try_get<BBHShape<Float, Spectrum>>())
+            return new BBHGroup<Float, Spectrum>(props);
     return new BBHShape<Float, Spectrum>(props);
 }
 

@@ -17,7 +17,7 @@ template <typename FloatP> struct RayLanes {
     static constexpr int kLanes = bbh::RayPacket::kMaxLanes;
     static constexpr bool Jit = dr::is_jit_v<FloatP>;
     static constexpr size_t Fixed = Jit ? 1 : (dr::is_array_v<FloatP> ? dr::size_v<FloatP> : 1);
-    enum Column { OX, OY, OZ, DX, DY, DZ, TMAX, T, PRIM, ACTIVE, kColumns };
+    enum Column { OX, OY, OZ, DX, DY, DZ, TMAX, T, PRIM, TAG, ACTIVE, kColumns };
     size_t size = 0;
     float fixed[kColumns][Fixed];
     std::vector<float> heap;
@@ -38,7 +38,7 @@ template <typename FloatP> struct RayLanes {
         copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
         copy(TMAX, ray.maxt);
         copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
-        // T and PRIM need no initial values: every lane is written (misses included).
+        // T, PRIM and TAG need no initial values: every lane is written (misses included).
     }
 
     template <typename V> void copy(Column c, const V &src) {
@@ -64,10 +64,17 @@ template <typename FloatP> struct RayLanes {
         return p;
     }
 
-    void scatter_hits(size_t begin, int count, const float *hit_t, const int32_t *hit_prim) {
+    // Hits as prim_uv carries them back to Mitsuba: the triangle (-1 on a miss), and a tag of
+    // -1 - member (traced_shape.h). member_of / local_of: a group's tables from its combined
+    // triangle index to the member and the member's own index; null for one mesh (member 0).
+    void scatter_hits(size_t begin, int count, const float *hit_t, const int32_t *hit_prim,
+                      const uint32_t *member_of, const uint32_t *local_of) {
         for (int i = 0; i < count; ++i) {
+            const int32_t p = hit_prim[i];
+            const bool grouped = member_of && p >= 0;
             col[T][begin + i] = hit_t[i];
-            col[PRIM][begin + i] = float(hit_prim[i]);
+            col[PRIM][begin + i] = grouped ? float(local_of[p]) : float(p);
+            col[TAG][begin + i] = grouped ? -1.f - float(member_of[p]) : -1.f;
         }
     }
 

@@ -145,14 +145,16 @@ def uses_define(path: Path, name: str) -> bool:
 
 
 def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bbh_shapes=None,
-               for_integrators=True, keep_builtin=False, search_paths=()):
+               for_integrators=True, keep_builtin=False, search_paths=(), group_meshes=True):
     """Loads an XML scene (Mitsuba's own errors pass through unchanged). res: film width (height
     keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
     Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
     for_integrators: the scene is for the bbh_* integrators (which refuse instances and media).
     search_paths: more folders for Mitsuba's file resolver (after the scene's own folder), such as
-    the `common/` folder of Mitsuba's render-test scenes."""
+    the `common/` folder of Mitsuba's render-test scenes. group_meshes: the bbh shapes of the
+    scene are traced through one group BBH (scene_load.group_wrappers)."""
     for_integrators = check_flag(for_integrators, "for_integrators")
+    group_meshes = check_flag(group_meshes, "group_meshes")
     keep_builtin = check_flag(keep_builtin, "keep_builtin")
     path = Path(path)
     if path.is_dir():
@@ -169,7 +171,7 @@ def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bb
     mi = use_variant(variant, batch=for_integrators)
     _add_search_paths(mi)
     scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes,
-                                     keep_builtin=keep_builtin, search_paths=search_paths)
+                                     keep_builtin=keep_builtin, search_paths=search_paths, group_meshes=group_meshes)
     if not scene.sensors():
         raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
     if for_integrators:
@@ -412,8 +414,10 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
         ours = {sid for sid, _ in edits.wrapped}  # not the scene's own bbh shapes
         tris = sum(int(s.effective_primitive_count()) for s in scene.shapes()
                    if s.class_name() == BBH_SHAPE_CLASS and s.id() in ours)
+        grouped = (f", {edits.grouped} of them traced through one group BBH (one Embree callback per ray)"
+                   if edits.grouped else "")
         parts["mesh BBH"] = (f"used: {len(edits.wrapped)} bbh shapes wrapping {edits.mesh_count} meshes "
-                             f"({tris} triangles), builder {builder}, traversal {traversal}")
+                             f"({tris} triangles), builder {builder}, traversal {traversal}{grouped}")
     elif not edits.own_bbh:
         parts["mesh BBH"] = "left out: the scene has no meshes"
     if edits.own_bbh:

@@ -6,6 +6,9 @@
   (and carrying nothing else) go into one `bbh` shape, as Mitsuba's own mesh merging would put
   them into one Embree geometry. The scene's own `<shape type="bbh">` are kept as written
   (their nested meshes, parameters and BSDFs untouched).
+- `group_wrappers`: the bbh shapes a scene's meshes became are traced through one BBH over all
+  their triangles (a group, plugin/mitsuba_cpp/bbh_group.h), so that Embree calls back once per
+  ray where it would enter every mesh's box; each keeps its BSDF, emitter, media and keys.
 - film size and sample count overrides that work on every scene, not only on scenes that size
   their film with `$res`.
 
@@ -32,6 +35,7 @@ class SceneEdits:
     wrapped: list = field(default_factory=list)   # (bbh shape id, [mesh ids])
     native_shapes: list = field(default_factory=list)  # plugin names of shapes left to Mitsuba
     own_bbh: list = field(default_factory=list)   # ids of the scene's own <shape type="bbh">, kept as written
+    grouped: int = 0                              # bbh shapes traced through one group BBH
     film: tuple | None = None                     # (width, height) after overrides
     spp: int | None = None
 
@@ -56,14 +60,16 @@ def _parents(nodes, mi) -> dict:
     return parents
 
 
-def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> SceneEdits:
+def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False, group: bool = True) -> SceneEdits:
     """Rewrites the resolved parser state in place (after transform_all, before instantiate).
-    keep_builtin: rectangles and cubes stay Mitsuba's own meshes."""
+    keep_builtin: rectangles and cubes stay Mitsuba's own meshes. group: the scene's wrappers
+    are traced through one group BBH (group_wrappers)."""
     nodes = state.nodes
     parents = _parents(nodes, mi)
     moved_types = (mi.ObjectType.BSDF, mi.ObjectType.Emitter, mi.ObjectType.Medium)
     edits = SceneEdits()
     groups = {}  # (parent, bsdf index) -> (bbh node index, its mesh ids), for mergeable meshes
+    scene_wrappers = {}  # scene node index -> the wrappers it holds directly
     for i in range(len(nodes)):
         node = nodes[i]
         if node.type != mi.ObjectType.Shape:
@@ -117,7 +123,42 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False) -> Sc
         if group_key is not None:
             groups[group_key] = (new_index, members)
         edits.wrapped.append((mesh_id, members))
+        if nodes[parent].type == mi.ObjectType.Scene:
+            scene_wrappers.setdefault(parent, []).append(new_index)
+    if group:
+        for scene, wrappers in scene_wrappers.items():
+            edits.grouped += group_wrappers(mi, nodes, scene, wrappers, shape_params)
     return edits
+
+
+# The group's id: its shape has no keys of its own (mi.traverse lists the members').
+GROUP_ID = "_bbh_group"
+
+
+def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict) -> int:
+    """Adds to the scene node one bbh shape grouping `wrappers` (bbh shape nodes it holds), which
+    then report no primitive to Embree (group_member): the group traces their triangles. Inside
+    shape groups (instancing) and for a lone wrapper nothing changes. Returns the wrappers grouped."""
+    if len(wrappers) < 2:
+        return 0
+    group = mi.parser.SceneNode()
+    group.type = mi.ObjectType.Shape
+    group.file_index, group.offset = nodes[wrappers[0]].file_index, nodes[wrappers[0]].offset
+    props = mi.Properties("bbh")
+    props.set_id(GROUP_ID)
+    for name, value in shape_params.items():
+        props[name] = value
+    for w in wrappers:
+        member = nodes[w].props
+        member["group_member"] = True
+        nodes[w].props = member
+        props[f"_member_{w}"] = mi.Properties.ResolvedReference(w)
+    group.props = props
+    nodes.append(group)
+    scene_props = nodes[scene].props
+    scene_props[GROUP_ID] = mi.Properties.ResolvedReference(len(nodes) - 1)
+    nodes[scene].props = scene_props
+    return len(wrappers)
 
 
 def own_bbh_shapes(mi, state) -> list:
@@ -159,11 +200,12 @@ def _override_spp(mi, state, spp) -> int | None:
 
 
 def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=None, spp=None,
-                      bbh_shapes: dict | None = None, keep_builtin: bool = False, search_paths=()):
+                      bbh_shapes: dict | None = None, keep_builtin: bool = False, search_paths=(),
+                      group_meshes: bool = True):
     """Parses, edits and instantiates an XML scene. bbh_shapes: None keeps Mitsuba's meshes (and
     Mitsuba's mesh merging); a dict of bbh shape parameters wraps every mesh (but rectangles and
-    cubes with keep_builtin). search_paths: folders put on the file resolver after the scene's.
-    Returns (scene, SceneEdits)."""
+    cubes with keep_builtin), traced through one group BBH unless group_meshes is False.
+    search_paths: folders put on the file resolver after the scene's. Returns (scene, SceneEdits)."""
     path = Path(path)
     config = mi.parser.ParserConfig(variant)
     # The resolver is set before parsing: <include>d files are looked up through it too.
@@ -174,12 +216,12 @@ def load_scene_edited(mi, path, variant: str, defines: dict | None = None, res=N
         resolver.append(str(Path(folder).resolve()))
     mi.set_file_resolver(resolver)
     try:
-        return _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, keep_builtin)
+        return _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, keep_builtin, group_meshes)
     finally:
         mi.set_file_resolver(previous)
 
 
-def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, keep_builtin):
+def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, keep_builtin, group_meshes):
     if bbh_shapes is not None:
         config.merge_meshes = False  # one bbh shape per mesh (or group), built below
     state = mi.parser.parse_file(config, str(path), **{k: str(v) for k, v in (defines or {}).items()})
@@ -189,8 +231,8 @@ def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, kee
     mi.parser.transform_all(config, state)
     edits.own_bbh = own_bbh_shapes(mi, state)  # before the wrappers join them
     if bbh_shapes is not None:
-        wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin)
-        edits.wrapped, edits.native_shapes = wrapped.wrapped, wrapped.native_shapes
+        wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin, group=group_meshes)
+        edits.wrapped, edits.native_shapes, edits.grouped = wrapped.wrapped, wrapped.native_shapes, wrapped.grouped
     # instantiate() does not add the scene's folder to the resolver as load_file does: the caller did.
     scene = mi.parser.instantiate(config, state)
     return scene, edits

@@ -65,6 +65,8 @@ def scene_pieces(scene) -> ScenePieces:
             if getattr(shape, f"{side}_medium")() is not None:
                 raise ValueError(f"shape {label}: participating media ({side} medium) are not supported by the "
                                  "BBH integrators (surfaces only); remove the medium or use Mitsuba's volpath")
+        if shape.class_name() == BBH_SHAPE_CLASS and shape.primitive_count() == 0:
+            continue  # a group's member: the group (an analytic shape here) traces its triangles
         if shape.is_mesh() and shape.class_name() != BBH_SHAPE_CLASS:
             pieces.meshes.append((index, shape))
             pieces.triangle_count += shape.face_count()

@@ -1,0 +1,189 @@
+// A group of bbh shapes traced through one BBH over all their triangles.
+//
+// Embree calls a user shape back for every ray that enters its box; a scene of many meshes,
+// each a bbh shape of its own, pays a callback and a traversal from a root for every box a ray
+// enters, where Embree, over the same meshes, walks one tree. The group is the one tree: it is
+// the only one of them that Embree sees (its members report no primitive), its hits name the
+// member and the member's triangle, and the member turns them into its surface interaction, so
+// that BSDF, emitter, media, shading, mi.traverse keys and silhouettes stay the member's.
+// `bbh render` groups the meshes it wraps (scene_load.py); in XML a group is a bbh shape whose
+// nested objects are bbh shapes with group_member = true.
+//
+// Included by bbh_shape.cpp after BBHShape; part of the bbh shape plugin.
+#pragma once
+#include <numeric>
+
+NAMESPACE_BEGIN(mitsuba)
+
+template <typename Float, typename Spectrum>
+class BBHGroup final : public TracedShape<Float, Spectrum> {
+public:
+    MI_IMPORT_BASE(TracedShape, m_shape_type, mark_dirty, initialize, is_tagged, hit_triangle, m_hit_member,
+                   m_hit_local)
+    MI_IMPORT_TYPES(ShapePtr)
+    using typename Base::ScalarIndex;
+    using typename Base::ScalarSize;
+    using Member = BBHShape<Float, Spectrum>;
+
+    BBHGroup(const Properties &props) : Base(props) {
+        for (auto &prop : props.objects())
+            if (Member *member = prop.template try_get<Member>())
+                m_members.emplace_back(member);
+        if (m_members.empty())
+            Throw("bbh group: no member bbh shapes");
+        m_params = Member::accel_params(props);
+        HostMeshes host = host_meshes();
+        if (host.faces.size() / 3 >= (size_t(1) << 24)) {
+            // Hits carry the triangle as an exactly representable float: the members trace
+            // themselves instead, each within that limit.
+            Log(Warn, "bbh group: %zu triangles in all, too many for one BBH; its %zu members are traced one by one",
+                host.faces.size() / 3, m_members.size());
+            m_members.clear();
+        } else {
+            build(host);
+            for (auto &m : m_members)
+                m->join_group(this);
+        }
+        m_shape_type = ShapeType::Invalid;  // never si.shape: the members' interactions are
+        initialize();
+    }
+
+    ScalarBoundingBox3f bbox() const override { return m_bbox; }
+    ScalarBoundingBox3f bbox(ScalarIndex) const override { return m_bbox; }
+    ScalarSize primitive_count() const override { return m_accel ? 1 : 0; }
+    ScalarSize effective_primitive_count() const override { return 0; }  // the members count theirs
+
+    // The member's interaction for the member's triangle (a second-level call, as Mitsuba's
+    // shape groups make one).
+    SurfaceInteraction3f compute_surface_interaction(const Ray3f &ray, const PreliminaryIntersection3f &pi,
+                                                     uint32_t ray_flags, uint32_t recursion_depth,
+                                                     Mask active) const override {
+        MI_MASK_ARGUMENT(active);
+        if (recursion_depth > 0)
+            return dr::zeros<SurfaceInteraction3f>();
+        Mask tagged = is_tagged(pi);
+        // Our hits name the member in the tag; Mitsuba's form (a triangle of the group as a
+        // whole) is looked up in the tables.
+        UInt32 combined = hit_triangle(pi, tagged);
+        UInt32 member = dr::select(tagged, UInt32(-1.f - dr::detach(pi.prim_uv.y())),
+                                   dr::gather<UInt32>(m_member_of_dr, combined, active && !tagged));
+        UInt32 local = dr::select(tagged, combined, dr::gather<UInt32>(m_local_of_dr, combined, active && !tagged));
+        PreliminaryIntersection3f member_pi = pi;
+        member_pi.prim_uv = Point2f(Float(local), Base::kTriangleInUvTag);
+        member_pi.prim_index = local;
+        if constexpr (dr::is_jit_v<Float>) {
+            member_pi.shape = dr::gather<ShapePtr>(m_members_dr, member, active);
+            return member_pi.shape->compute_surface_interaction(ray, member_pi, ray_flags, 1, active);
+        } else {
+            if (!active)
+                return dr::zeros<SurfaceInteraction3f>();
+            member_pi.shape = m_members[member];
+            return m_members[member]->compute_surface_interaction(ray, member_pi, ray_flags, 1, active);
+        }
+    }
+
+    // No keys of its own: the members list theirs.
+    void traverse(TraversalCallback *) override {}
+
+    bool parameters_grad_enabled() const override { return false; }  // the members' silhouettes are sampled
+
+    // A member moved or changed its faces: the combined tree follows (refit or rebuild, as a
+    // shape over one mesh does), with the new box.
+    void member_changed(bool faces_changed) {
+        HostMeshes host = host_meshes();
+        if (faces_changed || host.faces.size() != m_member_of.size() * 3) {
+            build(host);
+            m_last_update = bbh::MeshAccelUpdate{};
+            m_last_update.rebuilt = true;
+        } else {
+            m_last_update = m_accel->update(host.vertices.data(), host.vertices.size() / 3, host.faces.data(),
+                                            host.faces.size() / 3, false);
+        }
+        update_bbox();
+        mark_dirty();
+    }
+
+    const char *last_update_kind() const {
+        return m_last_update.seconds == 0.0 && !m_last_update.rebuilt ? "none"
+               : m_last_update.rebuilt                                 ? "rebuilt"
+                                                                       : "refitted";
+    }
+
+    std::string to_string() const override {
+        std::ostringstream oss;
+        oss << "BBHGroup[" << std::endl << "  members = " << m_members.size() << ", triangles = " << m_member_of.size();
+        if (m_accel)
+            oss << "," << std::endl
+                << "  nodes = " << m_accel->node_count() << ", depth = " << m_accel->depth()
+                << ", memory = " << m_accel->memory_bytes() << " bytes," << std::endl
+                << "  last update = " << last_update_kind() << ", SAH cost = " << m_accel->sah_cost();
+        oss << std::endl << "]";
+        return oss.str();
+    }
+
+    MI_DECLARE_CLASS(BBHGroup)
+    MI_TRAVERSE_CB(Base, m_member_of_dr, m_local_of_dr, m_members_dr)
+
+protected:
+    const bbh::MeshAccel &accel() const override { return *m_accel; }
+
+private:
+    // Every member's vertices and faces, one after the other (faces offset to the combined
+    // vertex array), and each combined triangle's member and index within it.
+    struct HostMeshes {
+        std::vector<float> vertices;
+        std::vector<uint32_t> faces, member_of, local_of;
+    };
+    HostMeshes host_meshes() const {
+        HostMeshes h;
+        for (uint32_t k = 0; k < m_members.size(); ++k) {
+            const auto mesh = m_members[k]->host_mesh();
+            const uint32_t base = uint32_t(h.vertices.size() / 3);
+            h.vertices.insert(h.vertices.end(), mesh.vertices.begin(), mesh.vertices.end());
+            for (uint32_t f : mesh.faces) h.faces.push_back(base + f);
+            for (uint32_t t = 0; t < mesh.face_count(); ++t) {
+                h.member_of.push_back(k);
+                h.local_of.push_back(t);
+            }
+        }
+        return h;
+    }
+
+    void build(const HostMeshes &host) {
+        try {
+            m_accel = std::make_unique<bbh::MeshAccel>(host.vertices.data(), host.vertices.size() / 3,
+                                                       host.faces.data(), host.faces.size() / 3, m_params);
+        } catch (const std::invalid_argument &e) {
+            Throw("bbh group: %s", e.what());
+        }
+        m_member_of = host.member_of;
+        m_local_of = host.local_of;
+        m_hit_member = m_member_of.data();
+        m_hit_local = m_local_of.data();
+        m_member_of_dr = dr::load<DynamicBuffer<UInt32>>(m_member_of.data(), m_member_of.size());
+        m_local_of_dr = dr::load<DynamicBuffer<UInt32>>(m_local_of.data(), m_local_of.size());
+        if constexpr (dr::is_jit_v<Float>) {
+            std::vector<const Base *> shapes;
+            for (auto &m : m_members) shapes.push_back(m.get());
+            m_members_dr = dr::load<DynamicBuffer<ShapePtr>>(shapes.data(), shapes.size());
+        }
+        update_bbox();
+    }
+
+    void update_bbox() {
+        m_bbox = ScalarBoundingBox3f();
+        for (auto &m : m_members)
+            m_bbox.expand(m->bbox());
+    }
+
+    std::vector<ref<Member>> m_members;  // in the scene's shapes too
+    bbh::MeshAccelParams m_params;
+    std::unique_ptr<bbh::MeshAccel> m_accel;
+    bbh::MeshAccelUpdate m_last_update;
+    std::vector<uint32_t> m_member_of, m_local_of;
+    DynamicBuffer<UInt32> m_member_of_dr, m_local_of_dr;
+    DynamicBuffer<ShapePtr> m_members_dr;
+    ScalarBoundingBox3f m_bbox;
+};
+
+NAMESPACE_END(mitsuba)

@@ -1,0 +1,83 @@
+// What Embree calls back in a bbh shape: a BBH (bbh::MeshAccel) answering packets of rays
+// (llvm variants) or single rays (scalar variants), and, for direct calls outside Embree, whole
+// wavefronts. Shared by the bbh shape over one mesh and the group over several (bbh_group.h).
+// Part of the bbh shape plugin: compiled with the wheel's ABI flags.
+#pragma once
+#include <mitsuba/render/shape.h>
+
+#include "mesh_accel.h"
+#include "ray_lanes.h"
+
+NAMESPACE_BEGIN(mitsuba)
+
+template <typename Float, typename Spectrum>
+class TracedShape : public Shape<Float, Spectrum> {
+public:
+    MI_IMPORT_BASE(Shape)
+    MI_IMPORT_TYPES()
+    using typename Base::ScalarIndex;
+
+    // A hit travels back through Embree in prim_uv (Embree keeps only t and prim_uv of a user
+    // shape): the triangle in prim_uv.x, and in prim_uv.y a tag that no barycentric takes,
+    // -1 - k for member k of a group (bbh_group.h), -1 for a shape over one mesh.
+    static constexpr float kTriangleInUvTag = -1.f;
+
+    template <typename FloatP, typename Ray3fP>
+    std::tuple<dr::mask_t<FloatP>, FloatP, Point<FloatP, 2>, dr::uint32_array_t<FloatP>, dr::uint32_array_t<FloatP>>
+    ray_intersect_preliminary_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
+        using UInt32P = dr::uint32_array_t<FloatP>;
+        const bbh::MeshAccel &bvh = accel();
+        RayLanes<FloatP> lanes(ray, active);
+        float t[kLanes], u[kLanes], v[kLanes];
+        int32_t prim[kLanes];
+        for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
+            bbh::RayPacket packet = lanes.packet(begin);
+            bvh.intersect(packet, bbh::PacketHits{t, u, v, prim});  // inactive lanes: misses
+            lanes.scatter_hits(begin, packet.count, t, prim, m_hit_member, m_hit_local);
+        }
+        FloatP t_out = lanes.template result<FloatP>(RayLanes<FloatP>::T);
+        FloatP prim_f = lanes.template result<FloatP>(RayLanes<FloatP>::PRIM);
+        FloatP tag = lanes.template result<FloatP>(RayLanes<FloatP>::TAG);
+        dr::mask_t<FloatP> valid = active && (prim_f >= 0.f);
+        FloatP tri = dr::select(valid, prim_f, 0.f);
+        return { valid, dr::select(valid, t_out, dr::Infinity<FloatP>), Point<FloatP, 2>(tri, tag),
+                 UInt32P((uint32_t) -1), UInt32P(tri) };
+    }
+
+    template <typename FloatP, typename Ray3fP>
+    dr::mask_t<FloatP> ray_test_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
+        const bbh::MeshAccel &bvh = accel();
+        RayLanes<FloatP> lanes(ray, active);
+        bool hit[kLanes];
+        for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
+            bbh::RayPacket packet = lanes.packet(begin);
+            bvh.occluded(packet, hit);
+            for (int i = 0; i < packet.count; ++i)
+                lanes.col[RayLanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
+        }
+        return active && (lanes.template result<FloatP>(RayLanes<FloatP>::T) > 0.f);
+    }
+
+    MI_SHAPE_DEFINE_RAY_INTERSECT_METHODS()
+
+protected:
+    explicit TracedShape(const Properties &props) : Base(props) {}
+
+    // The BBH these rays go to.
+    virtual const bbh::MeshAccel &accel() const = 0;
+
+    // Whether a preliminary intersection is in our form (tagged) rather than Mitsuba's (the
+    // triangle in prim_index, barycentrics in prim_uv), which the projective integrators build.
+    static Mask is_tagged(const PreliminaryIntersection3f &pi) { return pi.prim_uv.y() <= kTriangleInUvTag; }
+    // The triangle of a preliminary intersection in either form.
+    static UInt32 hit_triangle(const PreliminaryIntersection3f &pi, Mask tagged) {
+        return dr::select(tagged, UInt32(dr::detach(pi.prim_uv.x())), pi.prim_index);
+    }
+
+    static constexpr int kLanes = bbh::RayPacket::kMaxLanes;
+    // A group's tables from its combined triangle index to the member and the member's own
+    // triangle index (null for a shape over one mesh).
+    const uint32_t *m_hit_member = nullptr, *m_hit_local = nullptr;
+};
+
+NAMESPACE_END(mitsuba)
