@@ -13,6 +13,7 @@
 #include "builder.h"
 #include "cpu_batch.h"
 #include "cpu_isa.h"
+#include "mesh_accel.h"
 #include "refit.h"
 #include "tree_layouts.h"
 
@@ -185,6 +186,16 @@ NB_MODULE(_core, m) {
 #else
         false;
 #endif
+    // The core's own tables, read by the Python side instead of copies of them (bbh.names,
+    // bbh.core, bbh.mitsuba.scene_load).
+    nb::list traversal_names, shape_params;
+    for (const char* name : bbh::kTraversalNames) traversal_names.append(name);
+    for (const bbh::MeshAccelParam& p : bbh::kMeshAccelParams) shape_params.append(p.name);
+    nb::dict leaf_sizes;
+    for (const bbh::BuilderLeafSize& d : bbh::kDefaultLeafSizes) leaf_sizes[d.builder] = d.leaf_size;
+    m.attr("traversal_names") = nb::tuple(traversal_names);
+    m.attr("bbh_shape_params") = nb::tuple(shape_params);
+    m.attr("default_leaf_size") = leaf_sizes;
 
     m.def("isa", []() { return std::string(bbh::isa_name(bbh::current_isa())); },
           "the instruction set traces use now (scalar, default, avx2, avx512)");

@@ -14,10 +14,19 @@ namespace bbh {
 
 namespace {
 
-constexpr const char* kTraversalNames[kTraversalCount] = {"baseline", "cutoff", "dirheur", "ordered", "wide", "wide8"};
+// kDefaultLeafSizes' entry for a builder name that builder_from_name has accepted.
+uint32_t default_leaf_size(const std::string& builder) {
+    for (const BuilderLeafSize& d : kDefaultLeafSizes)
+        if (builder == d.builder) return d.leaf_size;
+    throw std::logic_error("no default leaf size for builder \"" + builder + "\"");
+}
 
-// The same defaults as the Python API (core.py: DEFAULT_LEAF_SIZE).
-uint32_t default_leaf_size(BuilderKind builder) { return builder == BuilderKind::Median ? 1u : 8u; }
+// "baseline, cutoff, ...": kTraversalNames for a message.
+std::string traversal_list() {
+    std::string out;
+    for (const char* name : kTraversalNames) out += (out.empty() ? "" : ", ") + std::string(name);
+    return out;
+}
 
 }  // namespace
 
@@ -118,8 +127,7 @@ MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t*
     const BuilderKind builder = builder_from_name(params.builder);  // throws naming the bad name
     const int traversal = traversal_from_name(params.traversal);
     if (traversal < 0)
-        throw std::invalid_argument("traversal must be one of baseline, cutoff, dirheur, ordered, wide, wide8; got \"" +
-                                    params.traversal + "\"");
+        throw std::invalid_argument("traversal must be one of " + traversal_list() + "; got \"" + params.traversal + "\"");
     if (params.leaf_size != 0 && (params.leaf_size < 1 || params.leaf_size > MeshAccelParams::kMaxLeafSize))
         throw std::invalid_argument("leaf_size must be between 1 and " + std::to_string(MeshAccelParams::kMaxLeafSize) +
                                     ", got " + std::to_string(params.leaf_size));
@@ -129,7 +137,7 @@ MeshAccel::MeshAccel(const float* vertices, size_t vertex_count, const uint32_t*
     const std::vector<int32_t> face_ids = checked_faces(vertices, vertex_count, faces, face_count);
     Impl& m = *impl_;
     m.build_params.builder = builder;
-    m.build_params.leaf_size = params.leaf_size == 0 ? default_leaf_size(builder) : uint32_t(params.leaf_size);
+    m.build_params.leaf_size = params.leaf_size == 0 ? default_leaf_size(params.builder) : uint32_t(params.leaf_size);
     m.options = TraceOptions{Traversal(traversal), false, params.robust, params.counters};
     m.rebuild_threshold = params.rebuild_threshold;
     m.build(vertices, vertex_count, face_ids.data(), face_count);

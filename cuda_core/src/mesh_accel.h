@@ -6,6 +6,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <variant>
 
 namespace bbh {
 
@@ -24,6 +25,35 @@ struct MeshAccelParams {
     // built cost, a rebuild (a few times a refit's time) pays for itself within a few renders.
     static constexpr double kDefaultRebuildThreshold = 1.5;
 };
+
+// The bbh shape's parameters: the fields of MeshAccelParams a scene sets, by the name it gives
+// them. The plugin (bbh_shape.cpp: accel_params) reads each from the shape's properties, and
+// Python lists them as bbh._core.bbh_shape_params (scene_load.BBH_SHAPE_PARAMS).
+using MeshAccelField = std::variant<std::string MeshAccelParams::*, int64_t MeshAccelParams::*,
+                                    bool MeshAccelParams::*, double MeshAccelParams::*>;
+struct MeshAccelParam {
+    const char* name;
+    MeshAccelField field;
+};
+inline constexpr MeshAccelParam kMeshAccelParams[] = {
+    {"builder", &MeshAccelParams::builder},
+    {"traversal", &MeshAccelParams::traversal},
+    {"leaf_size", &MeshAccelParams::leaf_size},
+    {"robust", &MeshAccelParams::robust},
+    {"counters", &MeshAccelParams::counters},
+    {"rebuild_threshold", &MeshAccelParams::rebuild_threshold},
+};
+
+// Each builder's default leaf size, used where none is given: by MeshAccel (leaf_size 0) and by
+// the Python API (bbh.core.DEFAULT_LEAF_SIZE, read from bbh._core.default_leaf_size). median 1:
+// the article's baseline counts (bench --table). sah 8: the 8-wide traversal (the scenes'
+// default) tests eight triangles, or a node's eight boxes, in one SIMD step; measured against
+// 2, 4 and 12 (README, "Defaults").
+struct BuilderLeafSize {
+    const char* builder;
+    uint32_t leaf_size;
+};
+inline constexpr BuilderLeafSize kDefaultLeafSizes[] = {{"median", 1}, {"sah", 8}};
 
 // What MeshAccel::update did.
 struct MeshAccelUpdate {

@@ -20,11 +20,12 @@ MAX_THREADS = 1024
 MAX_SAH_BINS = 1024
 MAX_LEAF_SIZE = 2**31 - 1
 
-# median 1: the article's baseline counts (bench --table). sah: leaves of up to 8 and a node
-# visit priced at 8 triangle tests, because the 8-wide traversal (the scenes' default) tests
-# eight triangles, or a node's eight boxes, in one SIMD step; measured against 2, 4 and 12
-# (README, "Defaults").
-DEFAULT_LEAF_SIZE = {"median": 1, "sah": 8}
+# Builder -> leaf size where none is given: the core's table (kDefaultLeafSizes in
+# cuda_core/src/mesh_accel.h, which the plugin's MeshAccel uses too, with the reasons).
+DEFAULT_LEAF_SIZE = dict(_core.default_leaf_size)
+# A node visit priced at 8 triangle tests, for the same reason as sah's leaves of up to 8: the
+# 8-wide traversal (the scenes' default) tests eight triangles, or a node's eight boxes, in one
+# SIMD step; measured against 2, 4 and 12 (README, "Defaults").
 DEFAULT_SAH_TRAVERSAL_COST = 8.0
 
 

@@ -1,12 +1,16 @@
 """The names other modules and tools rely on, in one place: traversals, builders, scene
 defaults, accelerators, and the Mitsuba integrators (ours and the native ones they twin).
 
-Plain data only (no imports of the core or of Mitsuba): the CLI builds its choices from here.
+Plain data (no imports of Mitsuba): the CLI builds its choices from here. The traversal names
+are the core's own table (kTraversalNames in cuda_core/include/bbh/traversal.h, as
+bbh._core.traversal_names).
 """
 from __future__ import annotations
 
-# Traversal name -> the core's id (bindings.cpp dispatches on it).
-TRAVERSALS = {"baseline": 0, "cutoff": 1, "dirheur": 2, "ordered": 3, "wide": 4, "wide8": 5}
+from . import _core
+
+# Traversal name -> the core's id (its Traversal value, which bindings.cpp dispatches on).
+TRAVERSALS = {name: i for i, name in enumerate(_core.traversal_names)}
 BUILDERS = ("median", "sah")
 # What scenes (the Mitsuba integration, its CLI and experiments) use unless told otherwise: the
 # fastest configuration measured by `bbh bench --throughput`, not the article's.

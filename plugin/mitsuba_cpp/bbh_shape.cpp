@@ -18,6 +18,7 @@
 #include <memory>
 #include <stdexcept>
 #include <unordered_map>
+#include <variant>
 #include <vector>
 
 #include <mutex>
@@ -467,21 +468,35 @@ private:
         }
     }
 
+    // The shape's parameters, as the table of them (bbh::kMeshAccelParams, mesh_accel.h) names
+    // them; one the scene leaves out keeps MeshAccelParams' default.
     static bbh::MeshAccelParams accel_params(const Properties &props) {
         bbh::MeshAccelParams p;
-        p.builder = props.get<std::string>("builder", p.builder);
-        p.traversal = props.get<std::string>("traversal", p.traversal);
-        if (props.has_property("leaf_size")) {
-            const int64_t leaf = props.get<int64_t>("leaf_size");
-            if (leaf < 1 || leaf > bbh::MeshAccelParams::kMaxLeafSize)
-                Throw("bbh shape: leaf_size must be between 1 and %lld, got %lld",
-                      (long long) bbh::MeshAccelParams::kMaxLeafSize, (long long) leaf);
-            p.leaf_size = leaf;
-        }
-        p.robust = props.get<bool>("robust", p.robust);
-        p.counters = props.get<bool>("counters", p.counters);
-        p.rebuild_threshold = props.get<ScalarFloat>("rebuild_threshold", (ScalarFloat) p.rebuild_threshold);
+        for (const bbh::MeshAccelParam &param : bbh::kMeshAccelParams)
+            std::visit([&](auto field) { read_param(props, param.name, p.*field); }, param.field);
         return p;
+    }
+
+    // One reader per kind of field in bbh::kMeshAccelParams.
+    static void read_param(const Properties &props, const char *name, std::string &value) {
+        value = props.get<std::string>(name, value);
+    }
+    static void read_param(const Properties &props, const char *name, bool &value) {
+        value = props.get<bool>(name, value);
+    }
+    static void read_param(const Properties &props, const char *name, double &value) {
+        value = props.get<ScalarFloat>(name, (ScalarFloat) value);
+    }
+    // The one integer, leaf_size: checked here so that the message names the shape (the core
+    // reads 0 as the builder's default, which a scene gets by leaving the parameter out).
+    static void read_param(const Properties &props, const char *name, int64_t &value) {
+        if (!props.has_property(name))
+            return;
+        const int64_t given = props.get<int64_t>(name);
+        if (given < 1 || given > bbh::MeshAccelParams::kMaxLeafSize)
+            Throw("bbh shape: %s must be between 1 and %lld, got %lld", name,
+                  (long long) bbh::MeshAccelParams::kMaxLeafSize, (long long) given);
+        value = given;
     }
 
     // The mesh: a nested mesh child, or `filename` loaded by Mitsuba's own loaders with this

@@ -21,6 +21,9 @@ enum class Traversal : int {
     Wide8 = 5,     // 8-wide tree (AVX2/AVX-512 on the CPU where available), otherwise as Wide
 };
 constexpr int kTraversalCount = 6;
+// Their names, by value, as the Python API, the plugin and the CLI spell them (bbh._core.traversal_names).
+constexpr const char* kTraversalNames[] = {"baseline", "cutoff", "dirheur", "ordered", "wide", "wide8"};
+static_assert(sizeof(kTraversalNames) / sizeof(kTraversalNames[0]) == kTraversalCount, "a name per traversal");
 
 namespace detail {
 

@@ -19,14 +19,17 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from .. import _core
+
 # Mitsuba's shape plugins that instantiate a Mesh.
 MESH_PLUGINS = frozenset({"ply", "obj", "serialized", "rectangle", "cube"})
 # Meshes with the same attribute layout (positions, normals, uv), safe to merge into one; they
 # are also Mitsuba's built-in tiny meshes (2 and 12 triangles), which `keep_builtin` leaves to
 # Embree's own triangles (a callback per tiny shape costs more than it saves).
 MERGEABLE_PLUGINS = frozenset({"rectangle", "cube"})
-# The bbh shape's own parameters (plugin/mitsuba_cpp/bbh_shape.cpp).
-BBH_SHAPE_PARAMS = ("builder", "traversal", "leaf_size", "robust", "counters", "rebuild_threshold")
+# The bbh shape's own parameters: the table the plugin reads them by (kMeshAccelParams in
+# cuda_core/src/mesh_accel.h).
+BBH_SHAPE_PARAMS = tuple(_core.bbh_shape_params)
 
 
 @dataclass
