@@ -1,6 +1,6 @@
 """Facts defined once (issue 26, item 7): the traversal names, the builders' default leaf
 sizes and the bbh shape's parameters are tables of the compiled core (bbh._core), which the
-Python side and the Mitsuba plugin both read."""
+Python side and the Mitsuba plugin both read; the report's section names are the report's."""
 from __future__ import annotations
 
 from pathlib import Path
@@ -65,3 +65,12 @@ def test_the_plugin_reads_every_shape_parameter_of_the_table():
     s = _shape(builder="median", traversal="wide", robust=True, counters=True, rebuild_threshold=2.0, leaf_size=2)
     assert 'builder = "median", traversal = "wide", robust = true' in str(s)
 
+
+def test_the_cli_lists_the_reports_sections(capsys):
+    from bbh.cli import build_parser, main
+    from bbh.comparisons.report.sections import SECTION_IDS
+
+    help_text = " ".join(build_parser()._subparsers._group_actions[0].choices["report"].format_help().split())
+    assert "comma-separated subset of: " + ", ".join(SECTION_IDS) + " (default: all)" in help_text
+    assert main(["report", "--sections", ",", "--out", "/nonexistent/never-written"]) == 2
+    assert f"(expected some of: {', '.join(SECTION_IDS)})" in capsys.readouterr().err

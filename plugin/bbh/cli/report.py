@@ -7,7 +7,12 @@ import sys
 
 from .output import emit_json, format_table
 
-SECTION_HELP = "article, throughput, error, cost, diffs, stability"
+
+def section_help() -> str:
+    """'article, throughput, ...': the report's sections, as the report defines them."""
+    from bbh.comparisons.report.sections import SECTION_IDS
+
+    return ", ".join(SECTION_IDS)
 
 
 def register(sub) -> None:
@@ -26,7 +31,7 @@ def register(sub) -> None:
     p.add_argument("--force", action="store_true",
                    help="write into --out even if it holds files bbh report did not write (they are kept, but "
                         "README.md, index.html and results.json are overwritten)")
-    p.add_argument("--sections", default=None, help=f"comma-separated subset of: {SECTION_HELP} (default: all)")
+    p.add_argument("--sections", default=None, help=f"comma-separated subset of: {section_help()} (default: all)")
     p.add_argument("--gpu-json", default=None,
                    help="GPU check JSON (scripts/gpu_check.sh --out DIR writes one) whose rows join the "
                         "throughput section, marked with their device (default: report/gpu/gpu_check.json "
@@ -63,7 +68,7 @@ def run(args) -> int:
 
     sections = [s.strip() for s in args.sections.split(",") if s.strip()] if args.sections is not None else None
     if sections == []:
-        raise ValueError(f"--sections {args.sections!r} names no section (expected some of: {SECTION_HELP})")
+        raise ValueError(f"--sections {args.sections!r} names no section (expected some of: {section_help()})")
     if args.seed < 0:
         raise ValueError(f"--seed must not be negative, got {args.seed}")
     from .engine_args import check_engine_args
