@@ -135,7 +135,7 @@ def load(mi, scene: BenchScene, kind: str, work: Path):
         return _bunny_direct(mi, kind, scene.res, scene.spp)
     if scene.name == "many_meshes":
         return _many_meshes(mi, kind, scene.res, scene.spp, work)
-    from bbh.mitsuba.render import load_scene
+    from bbh.mitsuba.loading import load_scene
 
     test = scene.xml.startswith("tests/")
     path = (TEST_SCENES / scene.xml) if test else (scene_dir() / scene.xml)

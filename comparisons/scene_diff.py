@@ -208,11 +208,13 @@ def diff_plugin_route(path, seed, replicates, common) -> dict:
 
 def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust, defines=None,
                 twins=True):
-    """twins: the scene's integrator has a bbh_ twin, so bbh_path/bbh_direct are compared too."""
+    """path: a scene file or a bbh.mitsuba.scene_xml.SceneFile (read once for all the renders).
+    twins: the scene's integrator has a bbh_ twin, so bbh_path/bbh_direct are compared too."""
     from bbh.mitsuba.render import render_file
+    from bbh.mitsuba.scene_xml import SceneFile
 
-    common = dict(res=res, spp=spp, variant=variant, traversal=traversal, builder=builder, robust=robust,
-                  defines=defines)
+    path = SceneFile.of(path, defines)
+    common = dict(res=res, spp=spp, variant=variant, traversal=traversal, builder=builder, robust=robust)
     out, images = {}, {}
     if supports_variant(variant):
         out.update(diff_plugin_route(path, seed, replicates, common))
@@ -243,24 +245,22 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     import drjit as dr
 
     from bbh.mitsuba.accel import BBHSceneAccel
-    from bbh.mitsuba.render import load_scene
+    from bbh.mitsuba.loading import load_scene
+    from bbh.mitsuba.scene_xml import SceneFile
+    from bbh.names import INTEGRATORS as BBH_INTEGRATORS, TWINS
 
     from .diff_figures import accel_diff_figure, hit_class_figure, p_value_figure
 
-    from bbh.mitsuba.render import BBH_INTEGRATORS, TWINS, scene_integrator
-
-    path, out_dir = Path(path), Path(out_dir)
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory, not a scene file")
-    if not path.is_file():
-        raise FileNotFoundError(f"scene file not found: {path}")
-    own_type, _ = scene_integrator(path, defines or {})
+    scene_file = SceneFile.of(path, defines)  # read once, by every render of the diff
+    path, out_dir = scene_file.path, Path(out_dir)
+    scene_file.check_exists()
+    own_type = scene_file.integrator[0]
     twins = own_type is None or own_type in TWINS or own_type in BBH_INTEGRATORS
     if not twins and not supports_variant(variant):
         raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin (twins exist for "
                          f"{', '.join(TWINS)}) and the {variant} variant cannot use the bbh shape plugin: "
                          "bbh diff would not test what this scene renders with")
-    mi, scene, _ = load_scene(path, variant, defines, res)
+    mi, scene, _ = load_scene(scene_file, variant, None, res)
     if not scene.shapes():
         raise ValueError(f"{path}: the scene has no shapes: bbh diff has nothing to trace")
     accel = BBHSceneAccel(scene, mi, builder=builder, traversal=traversal, robust=robust)
@@ -273,8 +273,8 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     rays = {"primary": prim_ray, "random": sphere_rays(mi, dr, scene, random_rays, seed)}
     hits, classes = diff_hits(mi, dr, scene, accel, rays)
     step(1)
-    images, imgs, p_map = diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust,
-                                      defines, twins=twins)
+    images, imgs, p_map = diff_images(scene_file, res, spp, seed, replicates, variant, traversal, builder, robust,
+                                      twins=twins)
     step(1)
     out_dir.mkdir(parents=True, exist_ok=True)
     stem = path.stem

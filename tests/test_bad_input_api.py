@@ -149,7 +149,8 @@ def test_scene_string_robust_false_is_false(tmp_path):
 
 
 def test_mono_variant_writes_a_png(tmp_path):
-    from bbh.mitsuba.render import render_file, write_outputs
+    from bbh.mitsuba.image_files import write_outputs
+    from bbh.mitsuba.render import render_file
 
     r = render_file(ROOT / "scenes" / "icosahedron.xml", res=8, spp=1, variant="llvm_ad_mono")
     exr, png = write_outputs(r, tmp_path / "mono.exr")
@@ -538,7 +539,8 @@ def _own_bbh_scene(tmp_path) -> Path:
 
 
 def test_render_keeps_the_scenes_own_bbh_shapes(tmp_path):
-    from bbh.mitsuba.render import load_scene, render_file
+    from bbh.mitsuba.loading import load_scene
+    from bbh.mitsuba.render import render_file
 
     p = _own_bbh_scene(tmp_path)
     _, scene, edits = load_scene(p, bbh_shapes={"traversal": "wide8", "builder": "sah", "robust": False},

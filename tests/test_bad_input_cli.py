@@ -315,7 +315,7 @@ def inputs(tmp_path_factory):
     d = tmp_path_factory.mktemp("inputs")
     (d / "assets").mkdir()
     shutil.copy(SCENES / "assets" / "sky.exr", d / "assets" / "sky.exr")
-    from bbh.mitsuba.render import write_png
+    from bbh.mitsuba.image_files import write_png
 
     import numpy as np
 

@@ -54,15 +54,17 @@ def test_bbh_path_matches_native_path_sample_for_sample():
 
 def test_scene_integrator_maps_to_twin_and_parts_reported():
     # The integrator route (what cuda variants take): the scene's path becomes bbh_path.
-    from bbh.mitsuba.render import _render_integrator_route, choose_route, scene_integrator
+    from bbh.mitsuba.integrator_route import render_integrator_route
+    from bbh.mitsuba.render import choose_route
+    from bbh.mitsuba.scene_xml import SceneFile
 
-    path = SCENES_DIR / "cbox.xml"
+    scene = SceneFile(SCENES_DIR / "cbox.xml")
     assert choose_route("llvm_ad_rgb", "path", None) == "plugin"
     assert choose_route("cuda_ad_rgb", "path", None) == "integrators"
     assert choose_route("llvm_ad_rgb", "path", "bbh_path") == "integrators"
-    own_type, own_params = scene_integrator(path, {})
-    r = _render_integrator_route(path, None, own_type, own_params, 2, 16, "llvm_ad_rgb", "bbh", "wide", "sah",
-                                 False, 0, None)
+    assert scene.integrator[0] == "path"
+    r = render_integrator_route(scene, None, spp=2, res=16, variant="llvm_ad_rgb", accel="bbh", traversal="wide",
+                                builder="sah", robust=False, seed=0)
     assert r.integrator == "bbh_path" and r.parts["route"].startswith("integrators")
     assert "Sphere" in r.parts["analytic shapes"] and r.parts["analytic shapes"].startswith("used")
     assert r.parts["counters"].startswith("left out") and r.parts["robust mode"].startswith("off")

@@ -397,7 +397,7 @@ def test_a_group_is_what_embree_sees_and_its_members_what_the_integrators_see(va
 
 
 def test_bbh_render_groups_the_scenes_meshes_with_the_same_image():
-    from bbh.mitsuba.render import load_scene
+    from bbh.mitsuba.loading import load_scene
 
     path = SCENES_DIR / "cbox.xml"
     images = {}

@@ -18,30 +18,30 @@ SCENE_SUFFIX = ".xml"
 class Corpus:
     scenes: list = field(default_factory=list)     # [(path, display name)], in a fixed order
     skipped: list = field(default_factory=list)    # [(path, reason)]
+    # path -> its bbh.mitsuba.scene_xml.SceneFile, as read here (run.plan reads the scenes on)
+    files: dict = field(default_factory=dict, repr=False)
 
     def to_dict(self) -> dict:
         return {"scenes": [name for _, name in self.scenes],
                 "skipped": [{"file": str(p), "reason": r} for p, r in self.skipped]}
 
 
-def _root_tag(path: Path) -> tuple[str | None, str | None]:
-    """(root tag, None) or (None, why the file is not XML)."""
+def _root_tag(scene) -> tuple[str | None, str | None]:
+    """(root tag, None) or (None, why the file is not XML), of a SceneFile's file."""
     try:
-        return ET.parse(path).getroot().tag, None
+        return scene.parse().tag, None
     except ET.ParseError as e:
         return None, f"not XML ({e})"
     except OSError as e:
         return None, f"unreadable ({e.strerror or e})"
 
 
-def _included_by(scenes: list[Path]) -> dict[Path, Path]:
-    """file -> a scene that <include>s it (directly or through another include)."""
-    from bbh.mitsuba.render import included_files
-
+def _included_by(scenes: list) -> dict[Path, Path]:
+    """file -> a scene (of the SceneFiles given) that <include>s it (directly or through another include)."""
     out = {}
     for s in scenes:
-        for f in included_files(s)[1:]:
-            out.setdefault(f.resolve(), s)
+        for f in s.includes[1:]:
+            out.setdefault(f.resolve(), s.path)
     return out
 
 
@@ -49,16 +49,23 @@ def find_scenes(paths) -> Corpus:
     """The scenes among `paths` (files and folders); raises FileNotFoundError / ValueError for a
     path that does not exist or a named file that is not a scene, and ValueError when nothing
     is left to render."""
+    from bbh.mitsuba.scene_xml import SceneFile, XmlFiles
+
     if not paths:
         raise ValueError("no scene file or folder given")
     corpus = Corpus()
+    xml = XmlFiles()  # a fragment several scenes include is parsed once
+
+    def read(f: Path):
+        return corpus.files.setdefault(f, SceneFile(f, xml=xml))
+
     seen: set[Path] = set()
     searched: list[tuple[Path, str]] = []  # candidates from folders: (path, display name)
     for given in map(Path, paths):
         if not given.exists():
             raise FileNotFoundError(f"{given}: no such file or folder")
         if given.is_file():
-            tag, why = _root_tag(given)
+            tag, why = _root_tag(read(given))
             if why is not None:
                 raise ValueError(f"{given}: {why}")
             if tag != "scene":
@@ -77,14 +84,14 @@ def find_scenes(paths) -> Corpus:
         if f.resolve() in seen:
             continue
         seen.add(f.resolve())
-        tag, why = _root_tag(f)
+        tag, why = _root_tag(read(f))
         if why is not None:
             corpus.skipped.append((f, why))
         elif tag != "scene":
             corpus.skipped.append((f, f"a fragment: root element <{tag}>, not <scene>"))
         else:
             candidates.append((f, name))
-    includers = _included_by([f for f, _ in candidates] + [f for f, _ in corpus.scenes])
+    includers = _included_by([read(f) for f, _ in candidates] + [read(f) for f, _ in corpus.scenes])
     for f, name in candidates:
         by = includers.get(f.resolve())
         if by is not None:

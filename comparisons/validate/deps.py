@@ -19,22 +19,25 @@ def _values(root, defines: dict) -> dict:
 
 
 def scene_dependencies(scene, defines=None, search_paths=(), extra=()) -> list[Path]:
-    """The existing files the scene reads (the scene first, then sorted), `extra` ones included."""
-    from bbh.mitsuba.render import included_files
+    """The existing files the scene (a path, or a bbh.mitsuba.scene_xml.SceneFile whose parsed
+    files are reused) reads: the scene first, then sorted, `extra` ones included."""
+    from bbh.mitsuba.scene_xml import SceneFile
 
-    scene = Path(scene)
-    files = included_files(scene)
+    scene_file = SceneFile.of(scene, defines)
+    scene = scene_file.path
+    files = scene_file.includes
     try:
-        values = _values(ET.parse(scene).getroot(), defines or {})
+        root = scene_file.parse()
+        values = _values(root, scene_file.defines)
         folders = [scene.parent / _VAR.sub(lambda m: values.get(m.group(1), m.group(0)), p.get("value", ""))
-                   for p in ET.parse(scene).getroot().iter("path")]
+                   for p in root.iter("path")]
     except ET.ParseError:
-        values, folders = dict(defines or {}), []
+        values, folders = dict(scene_file.defines), []
     folders += [Path(f) for f in search_paths]
     found = set()
     for f in files:
         try:
-            root = ET.parse(f).getroot()
+            root = scene_file.parse(f)
         except ET.ParseError:
             continue
         for node in root.iter("string"):
@@ -52,10 +55,14 @@ def scene_dependencies(scene, defines=None, search_paths=(), extra=()) -> list[P
 
 
 def path_folders(scene) -> list[Path]:
-    """The existing folders the scene's <path> elements name (Mitsuba refuses a missing one)."""
-    scene = Path(scene)
+    """The existing folders the scene's <path> elements name (Mitsuba refuses a missing one);
+    scene: a path or a bbh.mitsuba.scene_xml.SceneFile."""
+    from bbh.mitsuba.scene_xml import SceneFile
+
+    scene_file = SceneFile.of(scene)
+    scene = scene_file.path
     try:
-        root = ET.parse(scene).getroot()
+        root = scene_file.parse()
     except ET.ParseError:
         return []
     values = _values(root, {})

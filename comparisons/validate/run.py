@@ -58,12 +58,13 @@ def plan(paths, settings: Settings, integrators: str = "own", ship_data: bool = 
         common = common_folder(scene)
         search = [str(common)] if common is not None else []
         case = render_test_case(scene, settings.variant)
-        deps = scene_dependencies(scene, search_paths=search,
+        scene_file = corpus.files[scene]  # as find_scenes read it
+        deps = scene_dependencies(scene_file, search_paths=search,
                                   extra=(case.reference, case.variance) if case is not None else ())
         digest = content_hash(deps)
         for integ in plan_rows(scene, settings.variant, integrators):
             job = Job(str(scene), name, integ, settings.to_dict(), search,
-                      bundle(deps, [scene, *search, *path_folders(scene)]) if ship_data else None)
+                      bundle(deps, [scene, *search, *path_folders(scene_file)]) if ship_data else None)
             jobs.append(job)
             keys.append(task_key({"files": digest, "name": name, "integrator": integ, "settings": settings.to_dict(),
                                   "code": code_fingerprint()}))

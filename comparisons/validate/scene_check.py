@@ -87,7 +87,7 @@ def describe_error(exc: BaseException) -> str:
 def png_bytes(rgb: np.ndarray) -> bytes:
     import matplotlib.image as mpimg
 
-    from bbh.mitsuba.render import tonemap_srgb
+    from bbh.mitsuba.image_files import tonemap_srgb
 
     buf = io.BytesIO()
     mpimg.imsave(buf, tonemap_srgb(rgb), format="png")
@@ -126,14 +126,16 @@ def common_folder(scene: Path) -> Path | None:
     return None
 
 
-def scene_defines(scene: Path, integrator: str | None, spp: int) -> dict:
-    """Mitsuba's test's parameters (integrator, spp), those the scene reads."""
-    from bbh.mitsuba.render import uses_define
+def scene_defines(scene, integrator: str | None, spp: int) -> dict:
+    """Mitsuba's test's parameters (integrator, spp), those the scene (a path or a
+    bbh.mitsuba.scene_xml.SceneFile) reads."""
+    from bbh.mitsuba.scene_xml import SceneFile
 
+    scene = SceneFile.of(scene)
     out = {}
-    if integrator is not None and uses_define(scene, "integrator"):
+    if integrator is not None and scene.uses_define("integrator"):
         out["integrator"] = integrator
-    if uses_define(scene, "spp"):
+    if scene.uses_define("spp"):
         out["spp"] = str(spp)
     return out
 
@@ -160,7 +162,10 @@ def _render(scene, settings: Settings, accel, spp, seed, defines, search_paths):
 
 def check_scene(scene, name: str, integrator: str | None, settings: Settings, search_paths=None) -> dict:
     """One row of `bbh validate` (JSON) plus its pictures (PNG bytes under 'images')."""
-    scene = Path(scene)
+    from bbh.mitsuba.scene_xml import SceneFile
+
+    scene_file = SceneFile(scene)  # read once, by every render of the row
+    scene = scene_file.path
     if search_paths is None:
         common = common_folder(scene)
         search_paths = [common] if common is not None else []
@@ -170,7 +175,7 @@ def check_scene(scene, name: str, integrator: str | None, settings: Settings, se
            "worse": False, "images": {}}
     start = time.perf_counter()
     try:
-        _check(scene, integrator, settings, search_paths, row)
+        _check(scene_file, integrator, settings, search_paths, row)
     except Exception as e:  # noqa: BLE001 - a scene's failure is its row's verdict, the corpus goes on
         for side in ("native", "bbh"):
             if row[side]["verdict"] in (ERROR, None) and "error" not in row[side]:
@@ -184,7 +189,8 @@ def check_scene(scene, name: str, integrator: str | None, settings: Settings, se
 
 
 def _check(scene, integrator, settings, search_paths, row) -> None:
-    case = render_test_case(scene, settings.variant)
+    """scene: the row's bbh.mitsuba.scene_xml.SceneFile."""
+    case = render_test_case(scene.path, settings.variant)
     row["layout"] = LAYOUT_REFERENCE if case is not None else LAYOUT_PAIRWISE
     if case is not None and "emissive" in case.reference.name and integrator == "volpathmis":
         # As Mitsuba's test: volpathmis has no emitter sampling inside media.
@@ -193,7 +199,7 @@ def _check(scene, integrator, settings, search_paths, row) -> None:
                          "reason": "emissive media with volpathmis (skipped by Mitsuba's test too)"}
         return
     defines = scene_defines(scene, integrator, 1)
-    w, h = film_size(scene, settings.variant, defines, search_paths)
+    w, h = film_size(scene.path, settings.variant, defines, search_paths)
     if case is not None:
         ref, ref_var = read_reference_xyz(case)
         h, w = ref.shape[:2]  # Mitsuba's test sizes the budget by the reference

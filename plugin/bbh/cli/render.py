@@ -76,16 +76,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def check_render_args(args) -> None:
-    """The arguments render and diff share, checked before anything is loaded."""
-    from ..mitsuba.preflight import check_seed, check_spp
-
-    check_spp(args.spp, "--spp")
-    check_seed(args.seed, "--seed")
-    if args.res is not None and args.res < 1:
-        raise ValueError(f"--res must be at least 1, got {args.res}")
-
-
 def check_scene_path(scene: Path) -> None:
     """The scene and the mesh folder Mitsuba's resolver is given: UTF-8 names (bbh.paths)."""
     from ..data import MESH_DIR_ENV, MESH_OPTION, mesh_dir
@@ -94,11 +84,12 @@ def check_scene_path(scene: Path) -> None:
     check_utf8_path(mesh_dir(), f"the mesh folder ({MESH_OPTION} / ${MESH_DIR_ENV})")
 
 
-def check_output_path(out: Path, option: str = "-o", scene: Path | None = None, defines: dict | None = None,
+def check_output_path(out: Path, option: str = "-o", scene=None, defines: dict | None = None,
                       named: bool = True, force: bool = False) -> None:
-    """An EXR path that can be written: the PNG goes beside it. With the scene: neither file is
-    one the scene reads (symlinks and hard links followed), and an existing PNG (and, unless the
-    user named it, EXR) must carry bbh's mark (bbh.image_marks) or --force."""
+    """An EXR path that can be written: the PNG goes beside it. With the scene (a path, or a
+    bbh.mitsuba.scene_xml.SceneFile): neither file is one the scene reads (symlinks and hard
+    links followed), and an existing PNG (and, unless the user named it, EXR) must carry bbh's
+    mark (bbh.image_marks) or --force."""
     check_utf8_path(out, option)
     if out.suffix.lower() != ".exr":
         raise ValueError(f"{option} {out}: the output must be an .exr file (the PNG is written beside it)")
@@ -116,9 +107,10 @@ def check_output_path(out: Path, option: str = "-o", scene: Path | None = None, 
         if f.exists() and not os.access(f, os.W_OK):
             raise ValueError(f"{option} {out}: {f} exists and is not writable")
     if scene is not None:
-        from ..mitsuba.scene_files import read_by_scene, scene_inputs  # (bbh.mitsuba imports Mitsuba)
+        from ..mitsuba.scene_files import read_by_scene  # (bbh.mitsuba imports Mitsuba)
+        from ..mitsuba.scene_xml import SceneFile
 
-        inputs = scene_inputs(scene, defines)
+        inputs = SceneFile.of(scene, defines).inputs
         for f in (out, png):
             why = read_by_scene(f, inputs)
             if why is not None:
@@ -137,18 +129,21 @@ def check_output_path(out: Path, option: str = "-o", scene: Path | None = None, 
 def run(args) -> int:
     from tqdm import tqdm
 
-    from ..mitsuba.render import render_file, write_outputs
+    from ..mitsuba.image_files import write_outputs
+    from ..mitsuba.preflight import check_render_settings
+    from ..mitsuba.render import render_file
+    from ..mitsuba.scene_xml import SceneFile
 
-    check_render_args(args)
+    check_render_settings(args.spp, args.seed, args.res)
     check_scene_path(args.scene)
-    defines = parse_defines(args.defines)
+    scene = SceneFile(args.scene, parse_defines(args.defines))  # read once, by the checks and the render
     out = args.output or Path("out") / (args.scene.stem + ".exr")
-    check_output_path(out, scene=args.scene, defines=defines, named=args.output is not None, force=args.force)
+    check_output_path(out, scene=scene, named=args.output is not None, force=args.force)
     with tqdm(total=2, desc=f"render {args.scene.name}", unit="step", disable=args.json) as bar:
         bar.set_postfix_str("loading and rendering")
-        result = render_file(args.scene, integrator=args.integrator, spp=args.spp, res=args.res,
+        result = render_file(scene, integrator=args.integrator, spp=args.spp, res=args.res,
                              variant=args.variant, accel=args.accel, traversal=args.traversal,
-                             builder=args.builder, robust=args.robust, seed=args.seed, defines=defines,
+                             builder=args.builder, robust=args.robust, seed=args.seed,
                              native_builtins=args.native_builtins)
         bar.update(1)
         bar.set_postfix_str("writing")

@@ -27,6 +27,16 @@ def check_seed(seed, name: str = "--seed") -> None:
         raise ValueError(f"{name} must be a whole number between 0 and {MAX_SEED}, got {seed}")
 
 
+def check_render_settings(spp, seed, res, names=("--spp", "--seed", "--res")) -> None:
+    """A render's sample count, seed and film width (None: the scene's), as render_file and
+    `bbh render` take them; `names`: what the messages call the three."""
+    spp_name, seed_name, res_name = names
+    check_spp(spp, spp_name)
+    check_seed(seed, seed_name)
+    if res is not None and int(res) < 1:
+        raise ValueError(f"{res_name} must be at least 1, got {res}")
+
+
 def render_passes(width: int, height: int, spp: int, integrator: str, available: int | None) -> list[int]:
     """Samples per pass so that each pass's wavefront fits in `available` bytes; one pass when
     it fits. Raises ValueError (with the estimate and what is available) when even one sample

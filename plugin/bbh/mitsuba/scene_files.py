@@ -3,7 +3,8 @@ gives (meshes, textures, environment maps, spectra, measured BSDFs, included fil
 `filename` attribute and any <string> value), with $parameters filled in, resolved as
 Mitsuba's file resolver will resolve them (the including file's folder, the scene's folder,
 then the mesh folder and the project scenes' folder that bbh adds). `bbh render` refuses an
-output that is one of them, so that a render never writes over its own inputs.
+output that is one of them, so that a render never writes over its own inputs. The XML itself
+is read by scene_xml.SceneFile.
 """
 from __future__ import annotations
 
@@ -66,13 +67,13 @@ def _named_files(root, values: dict):
             yield where, resolve_params(el.get("value"), values)
 
 
-def scene_inputs(scene_path, defines: dict | None = None) -> dict[str, str]:
-    """realpath of each existing file the scene reads -> what names it ('envmap.xml: <string
-    name="filename">'); the scene file itself included. Included files are followed; a file
-    that does not parse contributes itself only (loading it reports the error)."""
-    scene_path = Path(scene_path)
+def scene_inputs(scene) -> dict[str, str]:
+    """realpath of each existing file the scene (a scene_xml.SceneFile, whose parsed files this
+    reuses) reads -> what names it ('envmap.xml: <string name="filename">'); the scene file
+    itself included. Included files are followed; a file that does not parse contributes itself
+    only (loading it reports the error)."""
+    scene_path = scene.path
     found: dict[str, str] = {}
-    values = {k: str(v) for k, v in (defines or {}).items()}
     pending = [(scene_path, "the scene file itself")]
     while pending:
         path, why = pending.pop()
@@ -81,10 +82,10 @@ def scene_inputs(scene_path, defines: dict | None = None) -> dict[str, str]:
             continue
         found[real] = why
         try:
-            root = ET.parse(path).getroot()
+            root = scene.parse(path)
         except (ET.ParseError, OSError, UnicodeError):
             continue
-        local = {**xml_defaults(root), **values}
+        local = {**xml_defaults(root), **scene.defines}
         folders = [path.parent] if path != scene_path else []
         for label, name in _named_files(root, local):
             if not name or "$" in name:
