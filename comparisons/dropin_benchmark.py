@@ -62,18 +62,33 @@ def _agreement(a: np.ndarray, b: np.ndarray) -> dict:
     return {"correlation": float(np.corrcoef(a, b)[0, 1]), "relative_l2": float(np.linalg.norm(a - b) / np.linalg.norm(b))}
 
 
-def translated_gradient(mi, dr, kind: str, integrator: str, seed: int) -> np.ndarray:
-    """d(image)/d(theta) for the bunny's vertices moved by theta along x (forward mode)."""
-    scene = bunny_scene(mi, kind, integrator)
+def translate(mi, dr, scene, key: str, direction=(1.0, 0.0, 0.0)):
+    """Moves the mesh under `key` (its vertex_positions) by theta * direction with theta = 0
+    carrying gradients; returns (params, theta)."""
     params = mi.traverse(scene)
-    p0 = dr.unravel(mi.Point3f, params["bunny.vertex_positions"])
+    p0 = dr.unravel(mi.Point3f, params[key])
     theta = mi.Float(0.0)
     dr.enable_grad(theta)
-    params["bunny.vertex_positions"] = dr.ravel(p0 + mi.Vector3f(1, 0, 0) * theta)
+    params[key] = dr.ravel(p0 + mi.Vector3f(*direction) * theta)
     params.update()
+    return params, theta
+
+
+def translation_gradient(mi, dr, scene, key: str, seed: int, mode: str = "forward") -> np.ndarray:
+    """d(image)/d(theta) (forward) or d(mean image)/d(theta) (reverse) for the mesh under
+    `key` moved by theta along x."""
+    params, theta = translate(mi, dr, scene, key)
     image = mi.render(scene, params, seed=seed)
-    dr.forward(theta)
-    return np.array(dr.grad(image))
+    if mode == "forward":
+        dr.forward(theta)
+        return np.array(dr.grad(image)).ravel()
+    dr.backward(dr.mean(image, axis=None))
+    return np.array(dr.grad(theta))
+
+
+def translated_gradient(mi, dr, kind: str, integrator: str, seed: int) -> np.ndarray:
+    """The bunny's translation gradient image (forward mode)."""
+    return translation_gradient(mi, dr, bunny_scene(mi, kind, integrator), "bunny.vertex_positions", seed)
 
 
 def gradients(mi, dr, progress=None) -> list[dict]:

@@ -15,6 +15,7 @@ import bbh.mitsuba  # noqa: F401  (makes the plugin loadable)
 import drjit as dr
 import mitsuba as mi
 
+from bbh.comparisons.dropin_benchmark import translate, translation_gradient
 from bbh.mitsuba.scene_load import GROUP_ID
 
 SCENES_DIR = Path(__file__).resolve().parents[1] / "scenes"
@@ -252,18 +253,7 @@ def _translated(kind, integrator, mode, seed=0):
     """d(image)/d(theta) (forward) or d(mean)/d(theta) (reverse) for Suzanne moved along x.
     Without guiding: the octree's projections cost minutes here, and the same for both shapes."""
     scene = _scene(kind, {"type": integrator, "guiding": "none"}, res=16, spp=8)
-    params = mi.traverse(scene)
-    p0 = dr.unravel(mi.Point3f, params["obj.vertex_positions"])
-    theta = mi.Float(0.0)
-    dr.enable_grad(theta)
-    params["obj.vertex_positions"] = dr.ravel(p0 + mi.Vector3f(1, 0, 0) * theta)
-    params.update()
-    image = mi.render(scene, params, seed=seed)
-    if mode == "forward":
-        dr.forward(theta)
-        return np.array(dr.grad(image)).ravel()
-    dr.backward(dr.mean(image, axis=None))
-    return np.array(dr.grad(theta))
+    return translation_gradient(mi, dr, scene, "obj.vertex_positions", seed, mode)
 
 
 def _agreement(a, b):
@@ -307,12 +297,7 @@ def test_ray_flags_act_as_on_the_mesh(flags, kind):
     out = []
     for kind in (kind, "mesh"):
         scene = _scene(kind)
-        params = mi.traverse(scene)
-        p0 = dr.unravel(mi.Point3f, params["obj.vertex_positions"])
-        theta = mi.Float(0.0)
-        dr.enable_grad(theta)
-        params["obj.vertex_positions"] = dr.ravel(p0 + mi.Vector3f(0.3, 0, 1) * theta)
-        params.update()
+        _, theta = translate(mi, dr, scene, "obj.vertex_positions", (0.3, 0, 1))
         x, y = np.meshgrid(np.linspace(-0.4, 0.4, 6), np.linspace(-0.4, 0.4, 6))
         ray = mi.Ray3f(mi.Point3f(mi.Float(x.ravel()), mi.Float(y.ravel()), 3.0), mi.Vector3f(0, 0, -1))
         si = scene.ray_intersect(ray, flags, False)

@@ -75,6 +75,12 @@ BBH-traced mesh (:monosp:`bbh`)
    - |float|
    - Weight of this shape when sampling silhouettes in the scene. (Default: 1)
    - |exposed|
+ * - group_member
+   - |bool|
+   - The shape is traced by a group (a ``bbh`` shape whose nested objects are ``bbh`` shapes,
+     ``bbh_group.h``): one BBH over all its members' triangles, the only one Embree calls back.
+     ``bbh render`` groups the meshes it wraps this way. A member builds a BBH of its own only
+     if it is traced on its own. (Default: |false|)
 
 BSDF, area emitter and media are declared on the ``bbh`` shape (an emitter on the nested mesh is
 refused: Mitsuba would never sample it). The nested mesh is not part of the scene: Embree sees
