@@ -172,37 +172,49 @@ def diff_hits(mi, dr, scene, accel, ray_sets: dict) -> tuple[dict, dict]:
     return out, classes
 
 
+def compare_tracers(bbh_image, native_image, render, seed: int, replicates: int) -> dict:
+    """The scene's own integrator over bbh shapes (bbh_image) against the same integrator over
+    Mitsuba's own meshes (native_image), both at `seed`: the tracers are the only difference.
+    Images agree sample for sample unless the swap changes an emitter's sampling order (an
+    emitting mesh is sampled through the bbh shape), so when they do not, the Welch test decides
+    in expectation over `replicates` renders per side; render(accel, seed) -> image renders them.
+    Returns {comparison: statistics}; every entry has 'passed'."""
+    stats = same_estimator_stats(bbh_image, native_image)
+    stats["compared"] = "the scene's own integrator on both sides; only the tracer differs"
+    out = {"same seed": stats}
+    if not stats["passed"]:
+        stats["passed"] = True  # not sample-identical: judged by the test in expectation below
+        stats["note"] = "not sample-identical; see the test in expectation"
+        ours = [bbh_image] + [render("bbh", seed + k) for k in range(1, replicates)]
+        theirs = [render("mitsuba", seed + 1000 + k) for k in range(replicates)]
+        test = tile_welch_test(np.stack(ours), np.stack(theirs))
+        test.pop("p_map")
+        out["in expectation"] = test
+    return out
+
+
 def diff_plugin_route(path, seed, replicates, common) -> dict:
-    """The scene's own integrator over bbh shapes against the same integrator over Mitsuba's own
-    meshes, at the same seed: the tracers are the only difference. Images agree sample for sample
-    unless the swap changes an emitter's sampling order (an emitting mesh is sampled through the
-    bbh shape), so when they do not, the Welch test decides in expectation."""
+    """compare_tracers on a scene file (render_file's plugin route with `common` settings)."""
     from bbh.mitsuba.render import render_file
 
     a = render_file(path, accel="bbh", seed=seed, **common)
     b = render_file(path, accel="mitsuba", seed=seed, **common)
     key = f"{a.integrator} over bbh shapes vs over Mitsuba's meshes"
-    stats = same_estimator_stats(a.image, b.image)
-    stats["compared"] = f"Mitsuba's '{a.integrator}' integrator on both sides; only the tracer differs"
-    out = {f"{key} (same seed)": stats}
-    if not stats["passed"]:
-        stats["passed"] = True  # not sample-identical: judged by the test in expectation below
-        stats["note"] = "not sample-identical; see the test in expectation"
-        ours = [a.image] + [render_file(path, accel="bbh", seed=seed + k, **common).image for k in range(1, replicates)]
-        theirs = [render_file(path, accel="mitsuba", seed=seed + 1000 + k, **common).image for k in range(replicates)]
-        test = tile_welch_test(np.stack(ours), np.stack(theirs))
-        test.pop("p_map")
-        out[f"{key} (in expectation)"] = test
-    return out
+    render = lambda accel, s: render_file(path, accel=accel, seed=s, **common).image
+    out = compare_tracers(a.image, b.image, render, seed, replicates)
+    out["same seed"]["compared"] = f"Mitsuba's '{a.integrator}' integrator on both sides; only the tracer differs"
+    return {f"{key} ({k})": v for k, v in out.items()}
 
 
 def diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust, defines=None,
                 twins=True):
-    """twins: the scene's integrator has a bbh_ twin, so bbh_path/bbh_direct are compared too."""
+    """path: a scene file or a bbh.mitsuba.scene_xml.SceneFile (read once for all the renders).
+    twins: the scene's integrator has a bbh_ twin, so bbh_path/bbh_direct are compared too."""
     from bbh.mitsuba.render import render_file
+    from bbh.mitsuba.scene_xml import SceneFile
 
-    common = dict(res=res, spp=spp, variant=variant, traversal=traversal, builder=builder, robust=robust,
-                  defines=defines)
+    path = SceneFile.of(path, defines)
+    common = dict(res=res, spp=spp, variant=variant, traversal=traversal, builder=builder, robust=robust)
     out, images = {}, {}
     if supports_variant(variant):
         out.update(diff_plugin_route(path, seed, replicates, common))
@@ -233,34 +245,38 @@ def diff_scene(path, out_dir, *, res=64, spp=16, seed=0, replicates=4, random_ra
     import drjit as dr
 
     from bbh.mitsuba.accel import BBHSceneAccel
-    from bbh.mitsuba.render import load_scene
+    from bbh.mitsuba.loading import load_scene
+    from bbh.mitsuba.scene_xml import SceneFile
+    from bbh.names import INTEGRATORS as BBH_INTEGRATORS, TWINS
 
     from .diff_figures import accel_diff_figure, hit_class_figure, p_value_figure
 
-    from bbh.mitsuba.render import BBH_INTEGRATORS, TWINS, scene_integrator
-
-    path, out_dir = Path(path), Path(out_dir)
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory, not a scene file")
-    if not path.is_file():
-        raise FileNotFoundError(f"scene file not found: {path}")
-    own_type, _ = scene_integrator(path, defines or {})
+    scene_file = SceneFile.of(path, defines)  # read once, by every render of the diff
+    path, out_dir = scene_file.path, Path(out_dir)
+    scene_file.check_exists()
+    own_type = scene_file.integrator[0]
     twins = own_type is None or own_type in TWINS or own_type in BBH_INTEGRATORS
     if not twins and not supports_variant(variant):
         raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin (twins exist for "
                          f"{', '.join(TWINS)}) and the {variant} variant cannot use the bbh shape plugin: "
                          "bbh diff would not test what this scene renders with")
-    out_dir.mkdir(parents=True, exist_ok=True)
-    mi, scene, _ = load_scene(path, variant, defines, res)
+    mi, scene, _ = load_scene(scene_file, variant, None, res)
+    if not scene.shapes():
+        raise ValueError(f"{path}: the scene has no shapes: bbh diff has nothing to trace")
     accel = BBHSceneAccel(scene, mi, builder=builder, traversal=traversal, robust=robust)
+    if accel.triangle_count == 0:
+        names = ", ".join(s.class_name() for _, s in accel.pieces.analytic)
+        raise ValueError(f"{path}: the scene has no triangle meshes (only {names}): the BBH would trace nothing, "
+                         "so bbh diff cannot test it (analytic shapes are Mitsuba's own routines on both sides)")
     step = progress.update if progress is not None else (lambda k=1: None)
     prim_ray, (h, w) = primary_rays(mi, dr, scene)
     rays = {"primary": prim_ray, "random": sphere_rays(mi, dr, scene, random_rays, seed)}
     hits, classes = diff_hits(mi, dr, scene, accel, rays)
     step(1)
-    images, imgs, p_map = diff_images(path, res, spp, seed, replicates, variant, traversal, builder, robust,
-                                      defines, twins=twins)
+    images, imgs, p_map = diff_images(scene_file, res, spp, seed, replicates, variant, traversal, builder, robust,
+                                      twins=twins)
     step(1)
+    out_dir.mkdir(parents=True, exist_ok=True)
     stem = path.stem
     figures = []
     if twins:

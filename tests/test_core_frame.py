@@ -136,3 +136,45 @@ def test_frame_rule(mesh, scale):
     assert extent * side**2 < 2.0**PRODUCT_BITS and float(np.abs(tri).max()) < 2.0**COORD_BITS
     if abs(k) < 125:  # as large as allowed: one more binade would break a bound
         assert extent * side**2 * 8 >= 2.0 ** (PRODUCT_BITS - 6) or float(np.abs(tri).max()) * 2 >= 2.0 ** COORD_BITS
+
+
+@pytest.mark.parametrize("move", ["scaled_1e-20", "scaled_1e15", "offset_1e5", "stack"])
+def test_refit_takes_the_frame_and_limits_a_build_would(move):
+    """A refit to moved vertices chooses the frame and fast mode's far-origin region by the
+    build's rule (refit.cpp calls builder.h's tree_frame), so the refitted tree's fast hits are
+    bitwise its float32 brute force's, far origins included."""
+    from helpers import mesh_arrays
+
+    if move == "stack":  # the frame then follows the largest triangle, which the refit grows
+        v0, f = shrinking_stack(1000, 0.95)
+        v1 = v0.copy()
+        v1[:3] *= np.float32(64.0)
+    else:
+        v0, f = mesh_arrays("suzanne")
+        kind, amount = move.split("_")
+        v1 = (v0.astype(np.float64) * float(amount) if kind == "scaled" else v0 + float(amount)).astype(np.float32)
+    bvh = bbh.BBH(v0, f, builder="sah")
+    o0, d0 = stack_rays(v0, 16, seed=1)
+    for traversal in bbh.TRAVERSALS:  # every layout exists before the refit
+        bvh.trace(o0, d0, traversal=traversal)
+    frame_before = bvh._tree.frame_exp
+    bvh.refit(v1)
+    fresh = bbh.BBH(v1, f, builder="sah")._tree
+    assert bvh._tree.frame_exp == fresh.frame_exp == expected_frame_exp(v1, f)
+    assert move == "offset_1e5" or bvh._tree.frame_exp != frame_before  # the refit really changed it
+    np.testing.assert_array_equal(np.array(bvh._tree.fast_origins), np.array(fresh.fast_origins))
+    # near and far origins (up to 2^10 extents: beyond the fast region's 2^6)
+    lo, hi = v1.min(axis=0).astype(np.float64), v1.max(axis=0).astype(np.float64)
+    rng = np.random.default_rng(11)
+    n = 3000
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    o = 0.5 * (lo + hi) + u * float((hi - lo).max()) * 2.0 ** rng.uniform(0, 10, (n, 1))
+    d = lo + rng.random((n, 3)) * (hi - lo) - o
+    o, d = o.astype(np.float32), (d / np.linalg.norm(d, axis=1, keepdims=True)).astype(np.float32)
+    ref = bbh.brute_force(v1, f, o, d)
+    assert ref.hit.mean() > 0.2
+    for traversal in bbh.TRAVERSALS:
+        h = bvh.trace(o, d, traversal=traversal)
+        np.testing.assert_array_equal(h.t, ref.t, err_msg=f"{move} {traversal}")
+        assert (h.prim == ref.prim).mean() > 0.999, f"{move} {traversal}"

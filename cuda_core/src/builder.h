@@ -64,7 +64,7 @@ struct BuiltTree {
 // arithmetic makes wherever that does not overflow or underflow, and robust mode stays
 // exactly the float64 reference's classification (a translation would round the ray
 // origins). The float32 brute-force reference uses the same frame (bindings.cpp); a refit
-// that moves vertices must recompute the frame with this function and rescale.
+// that moves vertices recomputes the frame with this function and rescales (refit.cpp).
 template <class BoxOf>
 TreeFrame tree_frame(size_t n, BoxOf box_of) {
     double big = 0.0, side = 0.0;
@@ -100,12 +100,6 @@ TreeFrame tree_frame(size_t n, BoxOf box_of) {
                                 {up(hi[0] * s + grow), up(hi[1] * s + grow), up(hi[2] * s + grow)}};
     f.limits.fused_origin_limit = float(double(kFusedOriginExtents) * extent);
     return f;
-}
-
-// The exponent alone (the float32 brute force's frame).
-template <class BoxOf>
-int32_t frame_exponent(size_t n, BoxOf box_of) {
-    return tree_frame(n, box_of).exp;
 }
 
 // vertices: n x 3 floats; faces: m x 3 indices, already validated by the caller.

@@ -8,7 +8,7 @@ from .arrays import is_drjit, on_cuda_device, range_args, ray_components
 from .hit_arrays import check_output, drjit_float_type, host_hit_arrays
 from .hits import Hits
 from .names import BUILDERS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS, traversal_id
-from .params import check_int_range
+from .params import check_flag, check_int_range
 from .validation import as_mesh_arrays
 
 __all__ = ["BBH", "Hits", "brute_force", "TRAVERSALS", "BUILDERS", "SCENE_BUILDER", "SCENE_TRAVERSAL",
@@ -20,11 +20,12 @@ MAX_THREADS = 1024
 MAX_SAH_BINS = 1024
 MAX_LEAF_SIZE = 2**31 - 1
 
-# median 1: the article's baseline counts (bench --table). sah: leaves of up to 8 and a node
-# visit priced at 8 triangle tests, because the 8-wide traversal (the scenes' default) tests
-# eight triangles, or a node's eight boxes, in one SIMD step; measured against 2, 4 and 12
-# (README, "Defaults").
-DEFAULT_LEAF_SIZE = {"median": 1, "sah": 8}
+# Builder -> leaf size where none is given: the core's table (kDefaultLeafSizes in
+# cuda_core/src/mesh_accel.h, which the plugin's MeshAccel uses too, with the reasons).
+DEFAULT_LEAF_SIZE = dict(_core.default_leaf_size)
+# A node visit priced at 8 triangle tests, for the same reason as sah's leaves of up to 8: the
+# 8-wide traversal (the scenes' default) tests eight triangles, or a node's eight boxes, in one
+# SIMD step; measured against 2, 4 and 12 (README, "Defaults").
 DEFAULT_SAH_TRAVERSAL_COST = 8.0
 
 
@@ -40,6 +41,7 @@ class BBH:
     def __init__(self, vertices, faces, builder: str = "median", leaf_size: int | None = None,
                  max_depth: int = _core.max_depth, sah_bins: int = 16,
                  sah_traversal_cost: float = DEFAULT_SAH_TRAVERSAL_COST):
+        check_environment()
         if builder not in BUILDERS:
             raise ValueError(f"unknown builder '{builder}' (expected one of {', '.join(BUILDERS)})")
         if leaf_size is None:
@@ -72,13 +74,32 @@ class BBH:
         total of every layout built so far."""
         return int(self._tree.layout_bytes(traversal_id(traversal)))
 
+    def refit(self, vertices) -> float:
+        """Moves the mesh's vertices (same count, same faces) and refits the tree: the
+        structure is kept, the triangles and every box are recomputed bottom up, in every
+        layout built so far. Returns its seconds. Hits are exact for the new positions, but a
+        tree refitted far from the positions it was built for traces slower: compare
+        sah_cost() before and after, and build a new BBH when it has grown much."""
+        shape = np.shape(vertices)
+        if shape != self.vertices.shape:
+            raise ValueError(f"refit needs the same vertex count: the tree was built over {len(self.vertices)} "
+                             f"vertices, got an array of shape {shape} (build a new BBH for another mesh)")
+        v, _ = as_mesh_arrays(vertices, self.faces)
+        self.vertices = np.array(v, copy=True)
+        return float(self._tree.refit(self.vertices, self.faces))
+
+    def sah_cost(self, traversal: str = "wide8") -> float:
+        """Surface-area cost of the layout a traversal reads (node visits and leaf steps weighted
+        by box area, relative to the root's): only its ratio to another tree's means something."""
+        return float(self._tree.sah_cost(traversal_id(traversal)))
+
     def node_table(self) -> dict:
         """The node array as NumPy arrays (a copy), for inspection and tests."""
         return {k: np.asarray(v) for k, v in self._tree.node_table().items()}
 
     def trace(self, origins, directions, tmin=None, tmax=None, traversal: str = "dirheur",
               counters: bool = False, robust: bool = False, any_hit: bool = False,
-              threads: int | None = None, active=None, output: str | None = None) -> Hits:
+              threads: int | None = None, active=None, output: str | None = None, progress=None) -> Hits:
         """Traces rays; origins and directions are (N, 3) arrays or Dr.Jit 3-vectors.
 
         Hits are accepted for tmin < t < tmax (defaults 0 and inf; scalars or per-ray arrays).
@@ -90,7 +111,14 @@ class BBH:
         output: None (NumPy hits for host rays, arrays of the rays' library for CUDA rays),
         'numpy', or 'drjit': Dr.Jit arrays of the rays' variant (Float, Int32, UInt32) that the
         core writes in place, for Dr.Jit rays on either backend.
+        progress: optional callable(done, total) called with rays traced so far, about every
+        0.1 s of a long CPU trace. Ctrl-C stops a CPU trace between blocks of rays
+        (KeyboardInterrupt).
         """
+        counters, robust = check_flag(counters, "counters"), check_flag(robust, "robust")
+        any_hit = check_flag(any_hit, "any_hit")
+        if progress is not None and not callable(progress):
+            raise TypeError(f"progress must be a callable(done, total) or None, got {progress!r}")
         tid = traversal_id(traversal)
         check_output(output)
         if on_cuda_device(origins) or on_cuda_device(directions):
@@ -112,8 +140,8 @@ class BBH:
         totals = _core.trace(
             self._tree, ox=o[0], oy=o[1], oz=o[2], dx=d[0], dy=d[1], dz=d[2], tmin=lo, tmax=hi,
             tmin_default=lo_s, tmax_default=hi_s, **out,
-            traversal=tid, any_hit=bool(any_hit), robust=bool(robust), counters=bool(counters),
-            threads=_threads(threads), active=mask)
+            traversal=tid, any_hit=any_hit, robust=robust, counters=counters,
+            threads=_threads(threads), active=mask, progress=progress)
         return Hits(out["t"], out["prim"], out["u"], out["v"], out["box_tests"], out["tri_tests"], totals)
 
     def __repr__(self) -> str:
@@ -156,6 +184,9 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     float32 is the traversals' own arithmetic (their frame, fast mode's far-origin and t
     refinements), with which they agree exactly; frame=False instead runs the plain float32
     tests on the inputs as given, a reference that shares none of that machinery."""
+    check_environment()
+    robust, any_hit = check_flag(robust, "robust"), check_flag(any_hit, "any_hit")
+    frame = check_flag(frame, "frame")
     vs, fs = as_mesh_arrays(vertices, faces)
     o, d, n = ray_components(origins, directions)
     args = range_args(tmin, tmax, n)
@@ -167,9 +198,22 @@ def brute_force(vertices, faces, origins, directions, tmin=None, tmax=None, robu
     if dtype is np.float64:
         _core.brute_force_f64(vs, fs, *o, *d, *args, t, u, v, prim, _threads(threads))
     else:
-        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, bool(robust), bool(any_hit), _threads(threads),
-                          frame=bool(frame))
+        _core.brute_force(vs, fs, *o, *d, *args, t, u, v, prim, robust, any_hit, _threads(threads), frame=frame)
     return Hits(t, prim, u, v)
+
+
+def environment_problem() -> str | None:
+    """What is wrong with $BBH_ISA or $BBH_PACKETS (read when the core loads: an instruction set
+    set_isa would reject, a BBH_PACKETS that is not 0/1/true/false/on/off/yes/no), or None."""
+    return _core.environment_problem() or None
+
+
+def check_environment() -> None:
+    """ValueError naming $BBH_ISA / $BBH_PACKETS when either is set to something unusable
+    (the core would otherwise go on with its defaults without a word)."""
+    problem = environment_problem()
+    if problem:
+        raise ValueError(problem)
 
 
 def isa() -> str:
@@ -192,8 +236,9 @@ def set_packets(enabled: bool) -> bool:
     """Turns packet tracing on or off for later traces (the environment variable BBH_PACKETS=0
     turns it off at import); returns the previous setting. Hits are the same either way (the
     one-ray path is what the counting mode and the scalar ISA always run)."""
+    enabled = check_flag(enabled, "enabled")
     previous = packets()
-    _core.set_packets(bool(enabled))
+    _core.set_packets(enabled)
     return previous
 
 

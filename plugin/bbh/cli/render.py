@@ -5,7 +5,9 @@ import argparse
 import os
 from pathlib import Path
 
+from ..image_marks import written_by_bbh
 from ..names import ACCELS, BUILDERS, INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
+from ..paths import check_utf8_path
 from .output import emit_json, format_table
 
 
@@ -55,7 +57,11 @@ def register(sub) -> None:
         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     add_common_render_args(p)
     p.add_argument("-o", "--output", type=Path, default=None,
-                   help="output EXR (default: out/<scene>.exr); the PNG goes beside it")
+                   help="output EXR (default: out/<scene>.exr); the PNG goes beside it. Never a file the scene "
+                        "reads; an existing PNG (or, without -o, EXR) is replaced only if bbh wrote it")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing PNG (or default EXR) that bbh did not write (files the scene reads "
+                        "are refused even so)")
     p.add_argument("--accel", default=None, choices=list(ACCELS),
                    help="who traces the meshes: the BBH (bbh shapes / bbh_* integrators) or Mitsuba's own Embree "
                         "(default: the scene's bbh_* integrator's, else bbh)")
@@ -70,18 +76,21 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def check_render_args(args) -> None:
-    """The arguments render and diff share, checked before anything is loaded."""
-    from ..mitsuba.preflight import check_seed, check_spp
+def check_scene_path(scene: Path) -> None:
+    """The scene and the mesh folder Mitsuba's resolver is given: UTF-8 names (bbh.paths)."""
+    from ..data import MESH_DIR_ENV, MESH_OPTION, mesh_dir
 
-    check_spp(args.spp, "--spp")
-    check_seed(args.seed, "--seed")
-    if args.res is not None and args.res < 1:
-        raise ValueError(f"--res must be at least 1, got {args.res}")
+    check_utf8_path(scene, "scene")
+    check_utf8_path(mesh_dir(), f"the mesh folder ({MESH_OPTION} / ${MESH_DIR_ENV})")
 
 
-def check_output_path(out: Path, option: str = "-o") -> None:
-    """An EXR path that can be written: the PNG goes beside it."""
+def check_output_path(out: Path, option: str = "-o", scene=None, defines: dict | None = None,
+                      named: bool = True, force: bool = False) -> None:
+    """An EXR path that can be written: the PNG goes beside it. With the scene (a path, or a
+    bbh.mitsuba.scene_xml.SceneFile): neither file is one the scene reads (symlinks and hard
+    links followed), and an existing PNG (and, unless the user named it, EXR) must carry bbh's
+    mark (bbh.image_marks) or --force."""
+    check_utf8_path(out, option)
     if out.suffix.lower() != ".exr":
         raise ValueError(f"{option} {out}: the output must be an .exr file (the PNG is written beside it)")
     if out.is_dir():
@@ -93,25 +102,48 @@ def check_output_path(out: Path, option: str = "-o") -> None:
             if not os.access(parent, os.W_OK | os.X_OK):
                 raise ValueError(f"{option} {out}: folder {parent} is not writable")
             break
-    for f in (out, out.with_suffix(".png")):
+    png = out.with_suffix(".png")
+    for f in (out, png):
         if f.exists() and not os.access(f, os.W_OK):
             raise ValueError(f"{option} {out}: {f} exists and is not writable")
+    if scene is not None:
+        from ..mitsuba.scene_files import read_by_scene  # (bbh.mitsuba imports Mitsuba)
+        from ..mitsuba.scene_xml import SceneFile
+
+        inputs = SceneFile.of(scene, defines).inputs
+        for f in (out, png):
+            why = read_by_scene(f, inputs)
+            if why is not None:
+                real = os.path.realpath(f)
+                alias = f" (that is {real})" if real != os.path.abspath(f) else ""
+                raise ValueError(f"{option} {out}: the scene reads {f}{alias}: {why}; a render must not overwrite "
+                                 "its own input: choose another output")
+    for f, may_replace in ((out, named), (png, False)):
+        if f.is_dir():
+            raise ValueError(f"{option} {out}: {f} is a directory")
+        if f.exists() and not may_replace and not force and not written_by_bbh(f):
+            raise ValueError(f"{option} {out}: {f} exists and was not written by bbh (it has no bbh mark); "
+                             "move it, choose another output, or pass --force to replace it")
 
 
 def run(args) -> int:
     from tqdm import tqdm
 
-    from ..mitsuba.render import render_file, write_outputs
+    from ..mitsuba.image_files import write_outputs
+    from ..mitsuba.preflight import check_render_settings
+    from ..mitsuba.render import render_file
+    from ..mitsuba.scene_xml import SceneFile
 
-    check_render_args(args)
-    defines = parse_defines(args.defines)
+    check_render_settings(args.spp, args.seed, args.res)
+    check_scene_path(args.scene)
+    scene = SceneFile(args.scene, parse_defines(args.defines))  # read once, by the checks and the render
     out = args.output or Path("out") / (args.scene.stem + ".exr")
-    check_output_path(out)
+    check_output_path(out, scene=scene, named=args.output is not None, force=args.force)
     with tqdm(total=2, desc=f"render {args.scene.name}", unit="step", disable=args.json) as bar:
         bar.set_postfix_str("loading and rendering")
-        result = render_file(args.scene, integrator=args.integrator, spp=args.spp, res=args.res,
+        result = render_file(scene, integrator=args.integrator, spp=args.spp, res=args.res,
                              variant=args.variant, accel=args.accel, traversal=args.traversal,
-                             builder=args.builder, robust=args.robust, seed=args.seed, defines=defines,
+                             builder=args.builder, robust=args.robust, seed=args.seed,
                              native_builtins=args.native_builtins)
         bar.update(1)
         bar.set_postfix_str("writing")

@@ -1,284 +1,30 @@
-"""Rendering a Mitsuba XML scene through the BBH: `render_file`.
-
-Two routes:
-- the shape-plugin route (scalar_* and llvm_* variants, the default): the scene keeps its own
-  integrator, whatever it is, and every mesh is swapped for a `bbh` shape wrapping it
-  (scene_load.wrap_meshes), so Mitsuba's own integrators trace the meshes through the BBH;
-  accel='mitsuba' renders the same scene over Mitsuba's own meshes (the A/B reference);
+"""Rendering a Mitsuba XML scene through the BBH: `render_file`, which reads the scene file
+(scene_xml.SceneFile, once), resolves the accel settings and picks one of two routes:
+- the shape-plugin route (scalar_* and llvm_* variants, the default; plugin_route.py): the scene
+  keeps its own integrator, whatever it is, and every mesh is swapped for a `bbh` shape wrapping
+  it, so Mitsuba's own integrators trace the meshes through the BBH; accel='mitsuba' renders the
+  same scene over Mitsuba's own meshes (the A/B reference);
 - the integrator route (cuda_* variants, where OptiX cannot call a custom shape, and whenever a
-  bbh_* integrator is named): the scene's integrator (path, direct, depth, aov) is replaced by its
-  bbh_ twin with the same parameters.
+  bbh_* integrator is named; integrator_route.py): the scene's integrator (path, direct, depth,
+  aov) is replaced by its bbh_ twin with the same parameters.
 `integrator=` picks another integrator by name: a bbh_* one takes the integrator route, a native
 one ('path') the shape-plugin route.
 """
 from __future__ import annotations
 
-import re
-import time
-import xml.etree.ElementTree as ET
-from dataclasses import dataclass, field
-from pathlib import Path
-
-import numpy as np
-
-from ..data import mesh_dir, missing_mesh_message, scene_dir
 from ..names import ACCELS, BUILDERS, INTEGRATORS as BBH_INTEGRATORS, SCENE_BUILDER, SCENE_TRAVERSAL, TRAVERSALS
-from ..names import TWINS, check_name
-from .scene_load import load_scene_edited
-from ..params import parse_bool
-from .scene_parts import scene_pieces
+from ..names import check_name
+from ..params import check_flag
+from .integrator_route import render_integrator_route
+from .plugin_route import render_plugin_route
+from .preflight import check_render_settings
+from .scene_xml import BBH_ACCEL_PARAMS, SceneFile
 from .shape_plugin import available as plugin_available, supports_variant
-from .variants import use_variant
+from .timed_render import RenderResult
 
-# A scene file's meshes/<file> that is not beside the scene is looked up in the mesh folder
-# (bbh.data.mesh_dir: bbh --meshes DIR or $BBH_MESH_DIR), its assets/<file> in the project scenes.
-MESH_PREFIX = "meshes"
-# Mitsuba's <integer>/<float>/<boolean>/<string> elements and how to read their values.
-_PARAM_TAGS = {"integer": int, "float": float, "boolean": None, "string": str}
-# Parameters of a Mitsuba integrator that mean the same for its twin.
-_TWIN_PARAMS = {"max_depth", "rr_depth", "hide_emitters", "emitter_samples", "bsdf_samples", "shading_samples"}
-# Parameters of a bbh_* integrator in the scene that choose the accel; the scene's own values
-# are used unless the caller sets them (render_file's accel/traversal/builder/robust).
-BBH_ACCEL_PARAMS = ("accel", "traversal", "builder", "robust")
 DEFAULT_ACCEL_SETTINGS = {"accel": "bbh", "traversal": SCENE_TRAVERSAL, "builder": SCENE_BUILDER, "robust": False}
-
-
-@dataclass
-class RenderResult:
-    image: np.ndarray                 # float32 (H, W, C)
-    channels: list
-    seconds: float                    # mi.render, wall clock (kernels synchronised)
-    rays: int | None                  # rays traced (None for Mitsuba's native integrators)
-    parts: dict
-    integrator: str
-    variant: str = ""
-    timings: dict = field(default_factory=dict)
-
-    def to_dict(self) -> dict:
-        return {"integrator": self.integrator, "variant": self.variant, "shape": list(self.image.shape),
-                "channels": self.channels, "seconds": self.seconds, "rays": self.rays, "parts": self.parts,
-                "timings": self.timings}
-
-
-def _xml_defaults(root) -> dict:
-    return {d.get("name"): d.get("value") for d in root.findall("default")}
-
-
-def _resolve(value: str, values: dict) -> str:
-    return re.sub(r"\$(\w+)", lambda m: str(values.get(m.group(1), m.group(0))), value)
-
-
-def _read_param(tag: str, name: str, text: str, itype: str):
-    where = f"integrator {itype}: parameter"
-    if tag == "boolean" or (tag == "string" and name == "robust"):
-        return parse_bool(text, name, where)
-    try:
-        return _PARAM_TAGS[tag](text)
-    except ValueError:
-        raise ValueError(f"{where} {name}={text!r}: expected an {tag}") from None
-
-
-def scene_root(path: Path):
-    """The XML root of a scene file, with clear errors for what is not a Mitsuba scene."""
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as e:
-        raise ValueError(f"{path}: not a Mitsuba XML scene (XML error: {e})") from None
-    if root.tag != "scene":
-        raise ValueError(f"{path}: the XML root element is <{root.tag}>, a Mitsuba scene file needs <scene>")
-    return root
-
-
-def scene_integrator(path: Path, defines: dict, accel_params: bool = False) -> tuple[str | None, dict]:
-    """The top-level <integrator> of the XML file: its type and plain parameters (defines resolved).
-    With accel_params, the bbh_* accel settings (BBH_ACCEL_PARAMS) it sets, instead."""
-    root = scene_root(path)
-    values = {**_xml_defaults(root), **{k: str(v) for k, v in defines.items()}}
-    node = root.find("integrator")
-    if node is None:
-        return None, {}
-    itype = _resolve(node.get("type", ""), values)
-    wanted = set(BBH_ACCEL_PARAMS) if accel_params else _TWIN_PARAMS
-    params = {}
-    for child in node:
-        if child.tag in _PARAM_TAGS and child.get("name") in wanted:
-            name = child.get("name")
-            try:
-                params[name] = _read_param(child.tag, name, _resolve(child.get("value", ""), values), itype)
-            except ValueError as e:
-                raise ValueError(f"{path}: {e}") from None
-    return itype, params
-
-
-def resolve_accel_settings(path: Path, defines: dict, **given) -> dict:
-    """accel/traversal/builder/robust: the caller's value where it is not None, else the scene's
-    own bbh_* integrator parameter, else the default (DEFAULT_ACCEL_SETTINGS)."""
-    own_type, own = scene_integrator(path, defines, accel_params=True)
-    scene = own if own_type in BBH_INTEGRATORS else {}
-    out = {}
-    for k in BBH_ACCEL_PARAMS:
-        out[k] = given.get(k) if given.get(k) is not None else scene.get(k, DEFAULT_ACCEL_SETTINGS[k])
-    return out
-
-
-def uses_define(path: Path, name: str) -> bool:
-    return re.search(r"\$" + re.escape(name) + r"\b", Path(path).read_text()) is not None
-
-
-def load_scene(path, variant="llvm_ad_rgb", defines=None, res=None, spp=None, bbh_shapes=None,
-               for_integrators=True, keep_builtin=False):
-    """Loads an XML scene (Mitsuba's own errors pass through unchanged). res: film width (height
-    keeps the aspect ratio) or (width, height); spp: the sampler's count; bbh_shapes: None keeps
-    Mitsuba's meshes, a dict of bbh shape parameters wraps every mesh in a bbh shape.
-    for_integrators: the scene is for the bbh_* integrators (which refuse instances and media)."""
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory, not a scene file")
-    if not path.is_file():
-        raise FileNotFoundError(f"scene file not found: {path}")
-    scene_root(path)
-    params = {k: str(v) for k, v in (defines or {}).items()}
-    for name in params:
-        if not uses_define(path, name):
-            raise ValueError(f"-D {name}: the scene uses no parameter ${name}")
-    _check_meshes_exist(path, params)
-    mi = use_variant(variant, batch=for_integrators)
-    _add_search_paths(mi)
-    scene, edits = load_scene_edited(mi, path, variant, params, res=res, spp=spp, bbh_shapes=bbh_shapes,
-                                     keep_builtin=keep_builtin)
-    if not scene.sensors():
-        raise ValueError(f"{path}: the scene has no <sensor> (a camera is needed to render it)")
-    if for_integrators:
-        scene_pieces(scene)  # refuses instancing and media here, before mi.render wraps the error
-    return mi, scene, edits
-
-
-def _check_meshes_exist(path: Path, defines: dict) -> None:
-    """Names a missing mesh file before Mitsuba's loader does (with a hint where meshes come from)."""
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as e:
-        raise ValueError(f"{path}: XML error: {e}") from None
-    values = {**_xml_defaults(root), **defines}
-    for shape in root.iter("shape"):
-        for s in shape.findall("string"):
-            if s.get("name") == "filename":
-                rel = _resolve(s.get("value", ""), values)
-                f = find_scene_file(path, rel)
-                if f is None:
-                    f = path.parent / rel
-                    hint = ""
-                    if Path(rel).parts[:1] == (MESH_PREFIX,):
-                        hint = f" (nor {mesh_dir() / Path(*Path(rel).parts[1:])}): " + \
-                            missing_mesh_message(Path(rel).name)
-                    raise FileNotFoundError(f"{path}: shape '{shape.get('id', shape.get('type'))}' refers to "
-                                            f"missing mesh file {f}{hint}")
-                if shape.get("type") == "ply":
-                    # Mitsuba's "invalid PLY header" is lost on the way to Python (its message
-                    # quotes the file's bytes, which are not UTF-8): checked here instead.
-                    with open(f, "rb") as fh:
-                        head = fh.read(4)
-                    if head.rstrip(b"\r\n") != b"ply" and not head.startswith(b"ply\n") and \
-                            not head.startswith(b"ply\r"):
-                        raise ValueError(f"{path}: shape '{shape.get('id', 'ply')}': {f}: invalid PLY header "
-                                         "(the file does not start with 'ply')")
-
-
-def find_scene_file(scene_path: Path, rel: str) -> Path | None:
-    """Where Mitsuba will find a file the scene names: beside the scene, else a meshes/... file in
-    the mesh folder and any other in the project scenes' folder; None if nowhere."""
-    rel_path = Path(rel)
-    candidates = [Path(scene_path).parent / rel_path]
-    if not rel_path.is_absolute():
-        if rel_path.parts[:1] == (MESH_PREFIX,):
-            candidates.append(mesh_dir().joinpath(*rel_path.parts[1:]))
-        else:
-            candidates.append(scene_dir() / rel_path)
-    return next((c for c in candidates if c.is_file()), None)
-
-
-def _mesh_root() -> Path:
-    """A folder holding meshes/ = the mesh folder (a link in a temporary folder where the mesh
-    folder has another name), for Mitsuba's file resolver."""
-    folder = mesh_dir().resolve()
-    if folder.name == MESH_PREFIX:
-        return folder.parent
-    import hashlib
-    import tempfile
-
-    root = Path(tempfile.gettempdir()) / f"bbh-mesh-root-{hashlib.sha1(str(folder).encode()).hexdigest()[:12]}"
-    link = root / MESH_PREFIX
-    if not (link.is_symlink() and link.resolve() == folder):
-        root.mkdir(parents=True, exist_ok=True)
-        if link.is_symlink() or link.exists():
-            link.unlink()
-        link.symlink_to(folder, target_is_directory=True)
-    return root
-
-
-_ADDED_PATHS: set = set()  # the folders _add_search_paths put into Mitsuba's file resolver
-
-
-def _add_search_paths(mi) -> None:
-    """Puts the mesh folder's root and the project scenes' folder at the end of Mitsuba's file
-    resolver (after the scene's own folder, which load_file puts first); folders added for an
-    earlier mesh folder are taken out, so the current one wins."""
-    fr = mi.file_resolver()
-    wanted = list(dict.fromkeys(str(f) for f in (_mesh_root(), scene_dir()) if f.is_dir()))
-    entries = [str(fr[i]) for i in range(len(fr))]
-    if [e for e in entries if e in _ADDED_PATHS] == wanted and entries[-len(wanted):] == wanted:
-        return
-    keep = [e for e in entries if e not in _ADDED_PATHS]
-    fr.clear()
-    for e in keep + wanted:
-        fr.append(e)
-    _ADDED_PATHS.update(wanted)
-
-
-def make_integrator(mi, name: str, params: dict, accel="bbh", traversal=SCENE_TRAVERSAL, builder=SCENE_BUILDER,
-                    robust=False):
-    d = {"type": name, **params}
-    if name in BBH_INTEGRATORS:
-        d.update(accel=accel, traversal=traversal, builder=builder, robust=bool(robust))
-    return mi.load_dict(d)
-
-
-def parts_report(integrator_obj, name: str, accel_kind: str) -> dict:
-    """Which parts of the plugin the render used and which it left out, with the reason."""
-    accel = getattr(integrator_obj, "_accel", None)
-    if accel is None:
-        return {"integrator": f"{name} (Mitsuba native: all tracing by Mitsuba)"}
-    pieces = accel.pieces
-    parts = {}
-    if accel.name == "bbh" and accel.bvh is not None:
-        b = accel.bvh
-        parts["mesh BBH"] = (f"used: {b.tri_count} triangles of {len(pieces.meshes)} meshes, builder {b.builder}, "
-                             f"{b.node_count} nodes, depth {b.depth}, traversal {accel.traversal}, "
-                             f"built in {1e3 * accel.build_seconds:.1f} ms")
-    elif accel.name == "bbh":
-        parts["mesh BBH"] = "left out: the scene has no meshes"
-    else:
-        parts["mesh BBH"] = "left out: accel=mitsuba (Mitsuba's own ray tracing)"
-    names = [s.class_name() for _, s in pieces.analytic]
-    if accel.name == "mitsuba":
-        parts["analytic shapes"] = f"traced by Mitsuba ({', '.join(names) or 'none'})"
-    else:
-        parts["analytic shapes"] = (f"used: {len(names)} ({', '.join(names)}), Mitsuba's routines merged by distance"
-                                    if names else "left out: none in the scene")
-    if accel.stats.shadow_rays:
-        parts["shadow rays"] = f"used: {accel.stats.shadow_rays} any-hit rays"
-    elif not pieces.needs_shadow_rays:
-        parts["shadow rays"] = "left out: " + ("no emitters" if pieces.emitter_count == 0 else "nothing to block them")
-    else:
-        parts["shadow rays"] = f"left out: {name} traces none"
-    parts["counters"] = "used: box and triangle tests per camera ray" if name == "bbh_cost" else \
-        "left out: only bbh_cost counts"
-    if accel.name == "bbh":
-        parts["robust mode"] = ("on: watertight triangle test, conservative boxes" if accel.robust
-                                else "off: fast Moller-Trumbore (robust=true for watertight)")
-    else:
-        parts["robust mode"] = "n/a (Mitsuba's Embree settings apply)"
-    return parts
+# How render_file's errors name its spp, seed and res arguments (preflight.check_render_settings).
+_ARGUMENT_NAMES = ("spp", "--seed", "res")
 
 
 def choose_route(variant: str, own_type: str | None, integrator: str | None) -> str:
@@ -296,185 +42,30 @@ def choose_route(variant: str, own_type: str | None, integrator: str | None) -> 
 
 def render_file(path, *, integrator=None, spp=None, res=None, variant="llvm_ad_rgb", accel=None,
                 traversal=None, builder=None, robust=None, seed=0, defines=None,
-                native_builtins=False) -> RenderResult:
+                native_builtins=False, search_paths=()) -> RenderResult:
     """Renders an XML scene; see the module doc for the two routes and how the integrator is
-    chosen. accel, traversal, builder and robust left at None take the scene's own bbh_*
-    integrator parameters (if its integrator is a bbh_ one), else the defaults (accel bbh, builder
-    sah, traversal wide8, robust off). spp None: the scene's sampler's count. native_builtins: on
-    the plugin route, Mitsuba's built-in rectangles and cubes stay its own meshes."""
-    from .preflight import check_seed, check_spp
-
-    path = Path(path)
-    check_spp(spp, "spp")
-    check_seed(seed)
-    if res is not None and int(res) < 1:
-        raise ValueError(f"res must be at least 1, got {res}")
-    if path.is_dir():
-        raise ValueError(f"{path} is a directory, not a scene file")
-    if not path.is_file():
-        raise FileNotFoundError(f"scene file not found: {path}")
+    chosen. path: a scene file, or a scene_xml.SceneFile (files it has read are not read again;
+    defines=None keeps its own). accel, traversal, builder and robust left at None take the
+    scene's own bbh_* integrator parameters (if its integrator is a bbh_ one), else the defaults
+    (accel bbh, builder sah, traversal wide8, robust off). spp None: the scene's sampler's
+    count. native_builtins: on the plugin route, Mitsuba's built-in rectangles and cubes stay
+    its own meshes. search_paths: more folders for Mitsuba's file resolver (load_scene)."""
+    if robust is not None:
+        robust = check_flag(robust, "robust")
+    native_builtins = check_flag(native_builtins, "native_builtins")
+    scene = SceneFile.of(path, defines)
+    check_render_settings(spp, seed, res, _ARGUMENT_NAMES)
+    scene.check_exists()
     given = {"accel": accel, "traversal": traversal, "builder": builder, "robust": robust}
-    settings = resolve_accel_settings(path, defines or {}, **given)
-    own_type, own_params = scene_integrator(path, defines or {})
+    settings = scene.accel_settings(DEFAULT_ACCEL_SETTINGS, **given)
+    own_type = scene.integrator[0]
     # Checked here: errors raised inside a constructor reach us wrapped by Mitsuba.
     for kind, allowed in (("accel", ACCELS), ("traversal", TRAVERSALS), ("builder", BUILDERS)):
-        where = "" if given[kind] is not None else f"{path}: integrator {own_type}: {kind}={settings[kind]!r}: "
+        where = "" if given[kind] is not None else f"{scene.path}: integrator {own_type}: {kind}={settings[kind]!r}: "
         check_name(kind, settings[kind], allowed, where)
     accel, traversal, builder, robust = (settings[k] for k in BBH_ACCEL_PARAMS)
     if choose_route(variant, own_type, integrator) == "plugin":
-        return _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
-                                    builder, robust, seed, defines, native_builtins)
-    return _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal,
-                                    builder, robust, seed, defines)
-
-
-def carried_params(name: str, own_params: dict) -> dict:
-    """The scene's own integrator settings that mean the same for another integrator `name`."""
-    if name in ("bbh_depth", "bbh_aov", "bbh_cost", "depth", "aov"):
-        return {}
-    if name in ("bbh_direct", "direct"):
-        return {k: v for k, v in own_params.items() if k in ("emitter_samples", "bsdf_samples",
-                                                             "shading_samples", "hide_emitters")}
-    return {k: v for k, v in own_params.items() if k in ("max_depth", "rr_depth", "hide_emitters")}
-
-
-def _timed_render(mi, scene, integrator, seed, spp, name):
-    """The render's image and wall-clock seconds. More than one pass only where one would not fit
-    in memory (preflight.check_render_size): independent seeds, averaged by sample counts."""
-    import drjit as dr
-
-    from .preflight import check_render_size
-
-    passes = check_render_size(scene.sensors()[0], spp, name)  # refuses spp 0 and renders that cannot fit
-    dr.sync_thread()
-    start = time.perf_counter()
-    image = None
-    for k, pass_spp in enumerate(passes):
-        img = mi.render(scene, integrator=integrator, spp=int(pass_spp), seed=int(seed) + k)
-        dr.eval(img)
-        dr.sync_thread()
-        part = np.array(img, dtype=np.float32)
-        del img
-        if len(passes) > 1:
-            part *= np.float32(pass_spp / sum(passes))
-        image = part if image is None else image + part
-    seconds = time.perf_counter() - start
-    return (image[..., None] if image.ndim == 2 else image), seconds
-
-
-def _render_plugin_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
-                         robust, seed, defines, native_builtins=False) -> RenderResult:
-    shapes = {"builder": builder, "traversal": traversal, "robust": bool(robust)} if accel == "bbh" else None
-    mi, scene, edits = load_scene(path, variant, defines, res, spp, bbh_shapes=shapes, for_integrators=False,
-                                  keep_builtin=native_builtins)
-    if (integrator is None or integrator == own_type) and scene.integrator() is not None:
-        integ = scene.integrator()
-    elif integrator is None:
-        integ = mi.load_dict({"type": "path"})  # what mi.load_file gives a scene without one
-    else:
-        integ = mi.load_dict({"type": integrator, **carried_params(integrator, own_params)})
-    name = integrator or own_type or "path"
-    image, seconds = _timed_render(mi, scene, integ, seed, spp, name)
-    channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
-    parts = plugin_parts_report(scene, edits, name, accel, traversal, builder, robust)
-    return RenderResult(image=image, channels=channels, seconds=seconds, rays=None, parts=parts, integrator=name,
-                        variant=variant, timings={"route": "plugin"})
-
-
-def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -> dict:
-    """Which parts the shape-plugin route used and which it left out, with the reason."""
-    parts = {"route": f"shape plugin: Mitsuba's own '{name}' integrator traces the scene"}
-    if accel != "bbh":
-        parts["mesh BBH"] = "left out: accel=mitsuba (Mitsuba's own meshes and Embree)"
-    elif edits.wrapped:
-        tris = sum(int(s.effective_primitive_count()) for s in scene.shapes() if s.class_name() == "BBHShape")
-        parts["mesh BBH"] = (f"used: {len(edits.wrapped)} bbh shapes wrapping {edits.mesh_count} meshes "
-                             f"({tris} triangles), builder {builder}, traversal {traversal}")
-    else:
-        parts["mesh BBH"] = "left out: the scene has no meshes"
-    from .scene_load import MERGEABLE_PLUGINS
-
-    others = sorted(set(edits.native_shapes) - MERGEABLE_PLUGINS)
-    builtin = sorted(set(edits.native_shapes) & MERGEABLE_PLUGINS)
-    parts["analytic shapes"] = (f"traced by Mitsuba ({', '.join(others)})" if others else "left out: none in the scene")
-    if builtin:
-        parts["built-in meshes"] = f"traced by Mitsuba's Embree triangles ({', '.join(builtin)}; --native-builtins)"
-    parts["shadow rays"] = ("any-hit BBH traversal (ray_test)" if accel == "bbh" and edits.wrapped
-                            else "traced by Mitsuba")
-    parts["robust mode"] = ("n/a (Mitsuba's Embree settings apply)" if accel != "bbh" else
-                            "on: watertight triangle test, conservative boxes" if robust else
-                            "off: fast Moller-Trumbore (--robust for watertight)")
-    parts["counters"] = "left out: only bbh_cost counts (integrator route)"
-    return parts
-
-
-def _render_integrator_route(path, integrator, own_type, own_params, spp, res, variant, accel, traversal, builder,
-                             robust, seed, defines) -> RenderResult:
-    if integrator is None:
-        if own_type in BBH_INTEGRATORS:
-            name = own_type
-        elif own_type in TWINS:
-            name = TWINS[own_type]
-        elif own_type is None:
-            name = "bbh_path"
-        else:
-            raise ValueError(f"{path}: the scene's integrator '{own_type}' has no bbh_ twin for the {variant} "
-                             f"variant (twins exist for {', '.join(TWINS)}); pick one with integrator=")
-        params = own_params
-    else:
-        name = integrator
-        params = carried_params(name, own_params)
-    if name == "bbh_cost" and accel != "bbh":
-        raise ValueError("bbh_cost counts the BBH's own box and triangle tests: it needs accel='bbh'")
-    mi, scene, _ = load_scene(path, variant, defines, res, spp)
-    integ = make_integrator(mi, name, params, accel, traversal, builder, robust)
-    image, seconds = _timed_render(mi, scene, integ, seed, spp, name)
-    channels = _channel_names(scene.sensors()[0].film(), image.shape[-1])
-    acc = getattr(integ, "_accel", None)
-    timings = {"route": "integrators"}
-    rays = None
-    if acc is not None:
-        rays = acc.stats.rays
-        timings.update(acc.stats.to_dict())
-        timings["build_seconds"] = getattr(acc, "build_seconds", 0.0)
-    parts = {"route": f"integrators: {name}" + (" (bbh_* twin)" if name in BBH_INTEGRATORS else "")}
-    parts.update(parts_report(integ, name, accel))
-    return RenderResult(image=image, channels=channels, seconds=seconds, rays=rays, parts=parts, integrator=name,
-                        variant=variant, timings=timings)
-
-
-def _channel_names(film, count: int) -> list:
-    try:
-        names = [f.name for f in film.bitmap().struct_()]  # the developed film's channels
-    except Exception:
-        names = []
-    if len(names) != count:
-        names = (["R", "G", "B", "A"] + [f"ch{i}" for i in range(4, count)])[:count]
-    return names
-
-
-def write_outputs(result: RenderResult, exr_path, png_path=None):
-    """The image as EXR (all channels, float32) and, tonemapped (sRGB, clipped), as PNG."""
-    import mitsuba as mi
-
-    exr_path = Path(exr_path)
-    exr_path.parent.mkdir(parents=True, exist_ok=True)
-    bmp = mi.Bitmap(result.image, mi.Bitmap.PixelFormat.MultiChannel, result.channels)
-    bmp.write(str(exr_path))
-    png_path = Path(png_path) if png_path else exr_path.with_suffix(".png")
-    image = result.image
-    if image.shape[-1] < 3:  # mono variants (and mono + alpha): grey in all three channels
-        image = np.repeat(image[..., :1], 3, axis=-1)
-    write_png(image[..., :3], png_path)
-    return exr_path, png_path
-
-
-def write_png(rgb: np.ndarray, path) -> Path:
-    import matplotlib.image as mpimg
-
-    x = np.clip(np.nan_to_num(rgb.astype(np.float64), nan=0.0, posinf=1.0), 0.0, None)
-    srgb = np.where(x <= 0.0031308, 12.92 * x, 1.055 * np.power(x, 1 / 2.4) - 0.055)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    mpimg.imsave(str(path), np.clip(srgb, 0, 1))
-    return path
+        return render_plugin_route(scene, integrator, spp, res, variant, accel, traversal, builder, robust, seed,
+                                   native_builtins, search_paths)
+    return render_integrator_route(scene, integrator, spp, res, variant, accel, traversal, builder, robust, seed,
+                                   search_paths)
