@@ -164,8 +164,10 @@ def test_node_table_is_in_world_space():
     v0, f = bbh.icosahedron()
     v = v0 * np.float32(1e20)
     nt = bbh.BBH(v, f).node_table()
-    np.testing.assert_array_equal(nt["lo"][0], v.min(axis=0))
-    np.testing.assert_array_equal(nt["hi"][0], v.max(axis=0))
+    # The stored boxes are the triangles' boxes with each face one float step out (builder.h:
+    # stored_box), in the frame; back in world space that is one step out of the mesh's box.
+    np.testing.assert_array_equal(nt["lo"][0], np.nextafter(v.min(axis=0), np.float32(-np.inf)))
+    np.testing.assert_array_equal(nt["hi"][0], np.nextafter(v.max(axis=0), np.float32(np.inf)))
 
 
 def _scaled_scene(folder, scale: float):

@@ -81,6 +81,27 @@ def test_ray_inside_a_box_face_reaches_the_edge(zero):
         np.testing.assert_allclose(h.t, ref.t, rtol=1e-6)
 
 
+@pytest.mark.parametrize("offset", [0.0, 1e7])
+@pytest.mark.parametrize("zero", [0.0, -0.0])
+def test_fast_mode_rays_inside_a_box_face_hit_as_its_brute_force(zero, offset):
+    # The same rays in fast mode, on the cube at the world's origin and moved to 1e7 (where
+    # float32 rounds many directions' components to 0): stored boxes have their faces one float
+    # step out (builder.h: stored_box), so an origin on a face is inside the box and every
+    # traversal hits as the float32 brute force (no boxes) and float64 do. Before, fast mode's
+    # slab test left every box whose top is z = 1 at t = 0 and the rays missed.
+    v, f = g.cube(2)
+    v = (v.astype(np.float64) + offset).astype(np.float32)
+    o = (np.array([[0.3, -0.2, 1.0], [-0.25, 0.5, 1.0], [0.5, 0.0, 1.0]]) + offset).astype(np.float32)
+    d = np.array([[zero, 1.0, zero]] * 3, np.float32)
+    ref64 = bbh.brute_force(v, f, o, d, precision="float64")
+    ref = bbh.brute_force(v, f, o, d)
+    assert ref64.hit.all() and ref.hit.all()
+    for trav in ("baseline", "cutoff", "dirheur", "ordered", "wide", "wide8"):
+        h = bbh.BBH(v, f, builder="sah").trace(o, d, traversal=trav)
+        assert h.hit.all(), trav
+        np.testing.assert_array_equal(h.t, ref.t, err_msg=trav)
+
+
 def test_degenerate_triangles_never_hit_in_float64_or_robust():
     # Collinear float vertices whose sheared, rounded images are not collinear.
     v = np.array([[0, 0, 0], [0.1, 0.2, 0.3], [0.2, 0.4, 0.6],      # collinear if 0.2f, 0.4f, 0.6f are 2x 0.1f, 0.2f, 0.3f

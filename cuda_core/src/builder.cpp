@@ -199,6 +199,7 @@ void scale_tree(BuiltTree& t, const TreeFrame& frame) {
     for (Node& n : t.nodes) {
         scale(n.box.lo);
         scale(n.box.hi);
+        n.box = stored_box(n.box);
     }
     for (Vec3& p : t.verts) scale(p);
     t.frame_exp = frame.exp;

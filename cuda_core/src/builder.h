@@ -47,6 +47,19 @@ struct BuiltTree {
     }
 };
 
+// A box as the tree stores it: its triangles' box in the frame, each face moved outward to the
+// next float. Fast mode's slab test takes a ray whose direction component is exactly 0 as
+// leaving a box at t = 0 when its origin lies on that box's face ((face - o) * inv = 0), so a
+// ray running inside a face plane (common on meshes far from the world's origin, where float32
+// rounds many directions' components to 0) would skip triangles it hits on their edge; with
+// the faces one step out, such an origin is strictly inside. Build and refit store boxes
+// alike, and a union of stored boxes is the stored box of the union.
+inline Box stored_box(const Box& b) {
+    auto down = [](float x) { return std::nextafter(x, -kInf); };
+    auto up = [](float x) { return std::nextafter(x, kInf); };
+    return Box{{down(b.lo.x), down(b.lo.y), down(b.lo.z)}, {up(b.hi.x), up(b.hi.y), up(b.hi.z)}};
+}
+
 // The frame of a tree over the triangles whose boxes are box_of(i), i < n (non-finite
 // coordinates left out), and its fast-mode limits (bbh/frame.h, where the constants are derived).
 // In world units, with e(x) the exponent for which 2^(e-1) <= x < 2^e (frexp):

@@ -23,6 +23,7 @@ void refit_binary(BuiltTree& t, const float* vertices, const int32_t* faces, flo
         if (n.is_leaf()) {
             for (size_t k = n.first; k < size_t(n.first) + n.count; ++k)
                 for (int c = 0; c < 3; ++c) b.grow(t.verts[3 * k + size_t(c)]);
+            b = stored_box(b);  // as scale_tree stores a built leaf's box
         } else {
             b = t.nodes[i + 1].box;
             b.grow(t.nodes[size_t(n.right)].box);
@@ -50,7 +51,7 @@ Box leaf_box(const std::vector<TriBlock>& blocks, int32_t first, uint32_t tris) 
         const int lane = int(j % kWideWidth);
         for (int v = 0; v < 3; ++v) b.grow(Vec3{block.p[v][0][lane], block.p[v][1][lane], block.p[v][2][lane]});
     }
-    return b;
+    return stored_box(b);
 }
 
 template <class NodeT, int Width>
