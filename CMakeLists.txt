@@ -23,11 +23,13 @@ find_package(nanobind CONFIG REQUIRED)
 add_library(bbh_cpu STATIC
   cuda_core/src/builder.cpp
   cuda_core/src/cpu_batch.cpp
+  cuda_core/src/cpu_isa.cpp
   cuda_core/src/mesh_accel.cpp
   cuda_core/src/tree_layouts.cpp
   cuda_core/src/refit.cpp
   cuda_core/src/wide_builder.cpp
   cuda_core/src/shared_leaf_builder.cpp
+  cuda_core/src/isa/isa_default.cpp
   cuda_core/src/isa/isa_scalar.cpp)
 target_include_directories(bbh_cpu PUBLIC cuda_core/include cuda_core/src)
 set_target_properties(bbh_cpu PROPERTIES POSITION_INDEPENDENT_CODE ON CXX_VISIBILITY_PRESET hidden)
@@ -41,7 +43,7 @@ nanobind_add_module(_core NB_STATIC cuda_core/src/bindings.cpp)
 target_compile_options(_core PRIVATE $<$<CXX_COMPILER_ID:GNU,Clang>:-O3 -Wall -Wextra -ffp-contract=off>)
 target_link_libraries(_core PRIVATE bbh_cpu)
 # One translation unit per instruction set, each with its own flags and its own namespace for
-# the core (cuda_core/src/cpu_isa.h); cpu_batch.cpp picks one at run time from CPUID.
+# the core (cuda_core/src/cpu_isa.h); cpu_isa.cpp picks one at run time from CPUID.
 set_source_files_properties(cuda_core/src/isa/isa_scalar.cpp PROPERTIES
   COMPILE_DEFINITIONS BBH_NO_SIMD COMPILE_OPTIONS "-fno-tree-vectorize")
 if(NOT BBH_SIMD)

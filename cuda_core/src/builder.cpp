@@ -6,6 +6,8 @@
 #include <stdexcept>
 #include <thread>
 
+#include "threads.h"
+
 namespace bbh {
 
 BuilderKind builder_from_name(const std::string& name) {
@@ -212,8 +214,7 @@ int build_threads(const BuildParams& p) {
         const int n = std::atoi(env);
         if (n > 0) return n;
     }
-    const unsigned hw = std::thread::hardware_concurrency();
-    return hw ? int(hw) : 1;
+    return hardware_threads();
 }
 
 }  // namespace

@@ -33,11 +33,6 @@ private:
     BatchMonitor* previous_;
 };
 
-// What is wrong with the environment variables BBH_ISA and BBH_PACKETS, read at start-up
-// (an empty string when nothing is): an unknown or unsupported ISA name, a BBH_PACKETS that
-// is not 0/1/true/false/on/off/yes/no. The defaults apply meanwhile.
-const char* environment_problem();
-
 CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
                         int threads);
 

@@ -1,17 +1,41 @@
 // Run-time choice of the CPU instruction set (one binary, CPUID dispatch). Each ISA has its
 // own translation unit (src/isa/) compiled with its own -m flags, and each compiles the core
-// headers inside its own namespace (bbh_scalar, bbh_avx2, bbh_avx512: see isa/isa_impl.inc),
+// headers inside its own namespace (bbh_scalar, bbh_avx2, bbh_avx512, bbh_default: see isa/isa_impl.inc),
 // so no inline function or template compiled for AVX-512 can be merged by the linker into
 // code that runs on an AVX2-only CPU. Their entry points take plain pointers to the default
 // build's structs (the same header text, hence the same layout).
 #pragma once
 #include <cstdint>
 
+// Entry points of the ISA translation units. totals: rays, hits, box tests, triangle tests
+// (added to). view/rays/out/opt point to bbh::BBHView, RayBatch, HitBatch, TraceOptions.
+namespace bbh_isa {
+
+using TraceRangeFn = void (*)(const void* view, const void* rays, const void* out, const void* opt, int64_t begin,
+                              int64_t end, uint64_t* totals);
+using ArticleRangeFn = void (*)(const void* view, uint64_t seed, const float* center, float radius, const void* opt,
+                                int64_t begin, int64_t end, uint64_t* totals);
+// Whether the TU implements a traversal id (the AVX TUs hold only the 8-wide one).
+using TracesFn = bool (*)(int traversal);
+
+#define BBH_ISA_DECLARE(suffix)                                                                              \
+    void trace_range_##suffix(const void*, const void*, const void*, const void*, int64_t, int64_t, uint64_t*); \
+    void article_range_##suffix(const void*, uint64_t, const float*, float, const void*, int64_t, int64_t,      \
+                                uint64_t*);                                                                  \
+    bool traces_##suffix(int traversal);
+BBH_ISA_DECLARE(scalar)
+BBH_ISA_DECLARE(default)
+BBH_ISA_DECLARE(avx2)
+BBH_ISA_DECLARE(avx512)
+#undef BBH_ISA_DECLARE
+
+}  // namespace bbh_isa
+
 namespace bbh {
 
 enum class Isa : int {
     Scalar = 0,   // the portable loops the CUDA device runs (src/isa/isa_scalar.cpp, no SIMD)
-    Default = 1,  // the default build of cpu_batch.cpp (x86-64: SSE2 for the 4-wide layout)
+    Default = 1,  // the default build (src/isa/isa_default.cpp; x86-64: SSE2 for the 4-wide layout)
     Avx2 = 2,     // 8-wide traversal with AVX2 and FMA (every AVX2 CPU has both)
     Avx512 = 3,   // 8-wide traversal with AVX-512 (VL) encodings and mask registers
 };
@@ -32,27 +56,22 @@ bool set_isa(Isa isa);
 bool packets_enabled();
 void set_packets(bool enabled);
 
+// What is wrong with the environment variables BBH_ISA and BBH_PACKETS, read at start-up
+// (an empty string when nothing is): an unknown or unsupported ISA name, a BBH_PACKETS that
+// is not 0/1/true/false/on/off/yes/no. The defaults apply meanwhile.
+const char* environment_problem();
+
+// One ISA translation unit's entry points (null where this binary lacks it).
+struct IsaEntry {
+    const char* name;
+    bbh_isa::TraceRangeFn trace;
+    bbh_isa::ArticleRangeFn article;
+    bbh_isa::TracesFn traces;
+};
+
+// The translation unit that traces a traversal (id) under current_isa(): that ISA's, or the
+// default build's for the traversals it leaves out (the AVX ones hold the 8-wide one only).
+const IsaEntry& isa_for(int traversal);
+
 }  // namespace bbh
 
-// Entry points of the ISA translation units. totals: rays, hits, box tests, triangle tests
-// (added to). view/rays/out/opt point to bbh::BBHView, RayBatch, HitBatch, TraceOptions.
-namespace bbh_isa {
-
-using TraceRangeFn = void (*)(const void* view, const void* rays, const void* out, const void* opt, int64_t begin,
-                              int64_t end, uint64_t* totals);
-using ArticleRangeFn = void (*)(const void* view, uint64_t seed, const float* center, float radius, const void* opt,
-                                int64_t begin, int64_t end, uint64_t* totals);
-// Whether the TU implements a traversal id (the AVX TUs hold only the 8-wide one).
-using TracesFn = bool (*)(int traversal);
-
-#define BBH_ISA_DECLARE(suffix)                                                                              \
-    void trace_range_##suffix(const void*, const void*, const void*, const void*, int64_t, int64_t, uint64_t*); \
-    void article_range_##suffix(const void*, uint64_t, const float*, float, const void*, int64_t, int64_t,      \
-                                uint64_t*);                                                                  \
-    bool traces_##suffix(int traversal);
-BBH_ISA_DECLARE(scalar)
-BBH_ISA_DECLARE(avx2)
-BBH_ISA_DECLARE(avx512)
-#undef BBH_ISA_DECLARE
-
-}  // namespace bbh_isa

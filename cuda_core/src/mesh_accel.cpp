@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "cpu_batch.h"
+#include "cpu_isa.h"
 #include "refit.h"
 #include "tree_layouts.h"
 
