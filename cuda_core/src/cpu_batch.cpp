@@ -151,8 +151,7 @@ void brute_force_cpu(const Vec3* verts, uint32_t tri_count, const TreeFrame* fra
                         h = brute_force_in_frame<decltype(A)::value, Isect>(verts, tri_count, frame->limits, ray);
                         h.t *= t_back;
                     }
-                    out.t[i] = h.found() ? h.t : kInf;
-                    out.u[i] = h.u; out.v[i] = h.v; out.prim[i] = h.prim;
+                    out.write(i, h);
                 }
             });
         }

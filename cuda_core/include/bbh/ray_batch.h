@@ -34,7 +34,20 @@ struct HitBatch {
     int32_t* prim = nullptr;
     uint32_t* box_tests = nullptr;  // optional per-ray counters (null: not written)
     uint32_t* tri_tests = nullptr;
-    BBH_HD void write_miss(int64_t i) const { t[i] = kInf; u[i] = 0.0f; v[i] = 0.0f; prim[i] = -1; }
+
+    // The one writer of ray i's result, for every traversal, batch loop and reference: a hit
+    // (t already back in the caller's units) when found, else a miss (t = inf, u = v = 0,
+    // prim = -1), as selects. Forced inline: it sits in the batch loops' innermost code, and
+    // as a call GCC's size heuristics put it out of line there (the 8-wide fast icosahedron
+    // measured 4-5 % slower that way on the 2-core AMD EPYC).
+    BBH_HD_INLINED void write(int64_t i, bool found, float hit_t, float hit_u, float hit_v, int32_t hit_prim) const {
+        t[i] = found ? hit_t : kInf;
+        u[i] = found ? hit_u : 0.0f;
+        v[i] = found ? hit_v : 0.0f;
+        prim[i] = found ? hit_prim : -1;
+    }
+    BBH_HD_INLINED void write(int64_t i, const Hit& h) const { write(i, h.found(), h.t, h.u, h.v, h.prim); }
+    BBH_HD_INLINED void write_miss(int64_t i) const { write(i, false, kInf, 0.0f, 0.0f, -1); }
 };
 
 // Totals a batch adds up; 64-bit so that ten million rays do not overflow.
@@ -43,6 +56,10 @@ struct CounterTotals {
     BBH_HD CounterTotals& operator+=(const CounterTotals& o) {
         rays += o.rays; hits += o.hits; box_tests += o.box_tests; tri_tests += o.tri_tests;
         return *this;
+    }
+    BBH_HD void add_ray(bool hit) {
+        ++rays;
+        hits += hit;
     }
 };
 
@@ -144,12 +161,8 @@ BBH_HD void trace_batch_item(const BBHView& bvh, const RayBatch& rays, const Hit
         out.write_miss(i);
         return;
     }
-    const Hit h = trace_one<T, AnyHit, Isect>(bvh, rays.origin(i), rays.direction(i), rays.t_min(i),
-                                              rays.t_max(i), counter);
-    out.t[i] = h.found() ? h.t : kInf;
-    out.u[i] = h.u;
-    out.v[i] = h.v;
-    out.prim[i] = h.prim;
+    out.write(i, trace_one<T, AnyHit, Isect>(bvh, rays.origin(i), rays.direction(i), rays.t_min(i), rays.t_max(i),
+                                             counter));
 }
 
 }  // namespace bbh

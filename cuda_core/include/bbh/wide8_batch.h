@@ -260,8 +260,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             for (int64_t i = first; i < first + count; ++i) {
                 ProductionMode c;
                 trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
-                ++totals.rays;
-                totals.hits += out.prim[i] >= 0;
+                totals.add_ray(out.prim[i] >= 0);
             }
             continue;
         }
@@ -314,13 +313,11 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                     walks.add(QueuedRay{r[k], first + k, t_back[k]});
                     continue;
                 }
+                // not traced: a miss; from too far: its robust walk's hit (the only lanes set)
                 const bool hit = (far >> k & 1) && prim[k] >= 0;
-                out.t[first + k] = hit ? t[k] * t_back[k] : kInf;
-                out.u[first + k] = hit ? u[k] : 0.0f;
-                out.v[first + k] = hit ? v[k] : 0.0f;
-                out.prim[first + k] = hit ? prim[k] : -1;
-                ++totals.rays;
-                totals.hits += hit;
+                if (far >> k & 1) out.write(first + k, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
+                else out.write_miss(first + k);
+                totals.add_ray(hit);
             }
             walks.run(w, out, totals, false);
             continue;
@@ -356,12 +353,8 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         for (int k = 0; k < count; ++k) {
             const int64_t i = first + k;
             const bool hit = (traced >> k & 1) && prim[k] >= 0;
-            out.t[i] = hit ? t[k] * t_back[k] : kInf;
-            out.u[i] = hit ? u[k] : 0.0f;
-            out.v[i] = hit ? v[k] : 0.0f;
-            out.prim[i] = hit ? prim[k] : -1;
-            ++totals.rays;
-            totals.hits += hit;
+            out.write(i, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
+            totals.add_ray(hit);
         }
     }
     walks.run(w, out, totals, true);

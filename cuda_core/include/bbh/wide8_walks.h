@@ -76,12 +76,8 @@ private:
         float t = h.t;
         if constexpr (!Isect::conservative_boxes)  // the fast hit's t, refined (triangle.h: refined_t)
             if (hit) t = refined_hit_t(w.blocks, h.slot, ray_[j].ray, t);
-        out.t[i] = hit ? t * ray_[j].t_back : kInf;
-        out.u[i] = hit ? h.u : 0.0f;
-        out.v[i] = hit ? h.v : 0.0f;
-        out.prim[i] = hit ? h.prim : -1;
-        ++totals.rays;
-        totals.hits += hit;
+        out.write(i, hit, t * ray_[j].t_back, h.u, h.v, h.prim);
+        totals.add_ray(hit);
     }
 
     Wide8Walk<AnyHit, Isect, ProductionMode> walk_[kWalks];

@@ -25,8 +25,7 @@ namespace {
 
 template <class Counter>
 void add(CounterTotals& t, const Counter& c, bool hit) {
-    ++t.rays;
-    t.hits += hit;
+    t.add_ray(hit);
     if constexpr (Counter::enabled) { t.box_tests += c.box_tests; t.tri_tests += c.tri_tests; }
 }
 
