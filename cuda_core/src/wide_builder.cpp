@@ -21,7 +21,7 @@ void clear(Node8& w) {
 
 template <class Tree, class NodeT, int Width>
 class Collapser {
-    static constexpr int kWideWidth = Width;  // children per node (triangle blocks stay 4-wide)
+    static constexpr int kChildren = Width;  // children per node (triangle blocks: kBlockWidth)
     static constexpr int kBlockWidth = bbh::kWideWidth;
     // Triangles one leaf test step takes: two blocks per AVX step on the 8-wide layout, one
     // block per SSE step on the 4-wide one.
@@ -33,7 +33,7 @@ public:
     // Emits the wide node for the binary node `index` (and its subtree); returns its index.
     // Its children are the cut of the binary subtree below `index` that plan() found cheapest.
     int32_t emit(int32_t index) {
-        int32_t kids[kWideWidth];
+        int32_t kids[kChildren];
         int count = 0;
         const Node& n = bin_.nodes[index];
         if (n.is_leaf()) {
@@ -41,7 +41,7 @@ public:
         } else {
             const int left = root_split(index);
             cut(index + 1, left, kids, count);
-            cut(n.right, kWideWidth - left, kids, count);
+            cut(n.right, kChildren - left, kids, count);
         }
         const int32_t self = int32_t(out_.nodes.size());
         out_.nodes.push_back(empty_node());
@@ -89,7 +89,7 @@ private:
             }
             cost[0] = area + children_cut(i).cost;  // its own wide node
             left[0] = 0;
-            for (int slots = 2; slots <= kWideWidth; ++slots) {
+            for (int slots = 2; slots <= kChildren; ++slots) {
                 cost[slots - 1] = cost[slots - 2];
                 left[slots - 1] = left[slots - 2];
                 for (int l = 1; l < slots; ++l) {
@@ -108,8 +108,8 @@ private:
     Split children_cut(size_t i) const {
         const Node& b = bin_.nodes[i];
         Split best{kInf, 1};
-        for (int l = 1; l < kWideWidth; ++l) {
-            const float c = cost_[i + 1][l - 1] + cost_[b.right][kWideWidth - l - 1];
+        for (int l = 1; l < kChildren; ++l) {
+            const float c = cost_[i + 1][l - 1] + cost_[b.right][kChildren - l - 1];
             if (c < best.cost) best = Split{c, l};
         }
         return best;
@@ -153,8 +153,8 @@ private:
 
     const BuiltTree& bin_;
     Tree& out_;
-    std::vector<std::array<float, kWideWidth>> cost_;
-    std::vector<std::array<int8_t, kWideWidth>> left_;
+    std::vector<std::array<float, kChildren>> cost_;
+    std::vector<std::array<int8_t, kChildren>> left_;
 };
 
 // binary_per_wide: binary nodes per wide node, for the reservation (an estimate); triangle

@@ -1,4 +1,4 @@
-// Collapses a built binary tree into the 4-wide layout (wide.h).
+// Collapses a built binary tree into the 4-wide and 8-wide layouts (wide.h, wide8.h).
 #pragma once
 #include <vector>
 #include "bbh/wide.h"

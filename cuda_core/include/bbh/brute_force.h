@@ -29,7 +29,7 @@ BBH_HD Hit brute_force_ray(const Vec3* verts, uint32_t tri_count, const Ray& ray
 // serves takes the robust test, and a hit's t is refined.
 template <bool AnyHit, class Isect>
 BBH_HD Hit brute_force_in_frame(const Vec3* verts, uint32_t tri_count, const FastModeLimits& limits, const Ray& ray) {
-    if constexpr (!Isect::conservative_boxes) {
+    if constexpr (!Isect::is_robust) {
         if (!limits.fast_origin(ray.o)) return brute_force_ray<AnyHit, RobustIntersector>(verts, tri_count, ray);
         Hit h = brute_force_ray<AnyHit, Isect>(verts, tri_count, ray);
         if (h.found()) h.t = refined_t(ray, verts[3 * h.slot], verts[3 * h.slot + 1], verts[3 * h.slot + 2], h.t);

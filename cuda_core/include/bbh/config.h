@@ -11,6 +11,9 @@
 // compiler's size heuristics, the choice moves as code is added elsewhere in the unit.
 #define BBH_HD_INLINED __attribute__((always_inline)) inline
 #endif
+// The same for host-only SIMD code (the AVX2 and AVX-512 builds): helpers that return structs
+// of vector registers, which a call passes through memory, forced inline into their loops.
+#define BBH_INLINED __attribute__((always_inline)) inline
 
 namespace bbh {
 

@@ -23,20 +23,6 @@ struct Hit {
     BBH_HD bool found() const { return prim >= 0; }
 };
 
-// Whether a hit at (t, prim) replaces best when ties go to the lower triangle index, as in the
-// brute-force reference (input order, strict <): the 8-wide traversals use it so that their
-// closest hit does not depend on the order in which they reach the leaves.
-BBH_HD bool nearer_by_prim(float t, int32_t prim, const Hit& best) {
-    return t < best.t || (t == best.t && prim < best.prim);
-}
-
-// The watertight test compares t with its range in scaled form (t * det against tmax * det), so
-// a pair whose rounded t equals tmax may fail it. The 8-wide robust walks pass it this limit,
-// a few units in the last place above the best t, and then decide by nearer_by_prim on the
-// rounded t: ties at equal t go to the lower triangle index whatever the visiting order.
-constexpr float kTieSlack = 9.5367432e-7f;  // 2^-20: eight units in the last place
-BBH_HD float tie_limit(float best_t) { return best_t + (best_t < 0.0f ? -best_t : best_t) * kTieSlack; }
-
 // 1/x, but a zero (or -0) or subnormal component becomes +-1/FLT_MIN: finite, so a slab test
 // never evaluates 0 * inf = NaN when the origin lies on a slab plane; the sign of -0 is kept.
 // The threshold is the smallest normal float, not larger: rays are scaled into the tree's

@@ -134,7 +134,7 @@ BBH_HD float refined_closest_t(const BBHView& bvh, const Ray& ray, const Hit& h)
 // robust mode's t is its test's own.
 template <Traversal T, bool AnyHit, class Isect, class Counter>
 BBH_HD Hit trace_in_frame(const BBHView& bvh, const Ray& ray, Counter& counter) {
-    if constexpr (!Isect::conservative_boxes) {
+    if constexpr (!Isect::is_robust) {
         if (!bvh.fast_limits.fast_origin(ray.o)) return trace_ray<T, AnyHit, RobustIntersector>(bvh, ray, counter);
         Hit h = trace_ray<T, AnyHit, Isect>(bvh, ray, counter);
         if (h.found()) h.t = refined_closest_t<T>(bvh, ray, h);

@@ -45,7 +45,7 @@ BBH_HD bool test_leaf(const BBHView& bvh, const Node& leaf, const Ray& ray,
 
 template <class Isect>
 BBH_HD float entry(const Node& n, const Ray& ray, float limit) {
-    return box_entry<Isect::conservative_boxes>(n.box, ray, limit);
+    return box_entry<Isect::is_robust>(n.box, ray, limit);
 }
 
 // Near child for the ray-direction heuristic: a ray heading towards +axis meets the

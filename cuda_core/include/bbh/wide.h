@@ -5,6 +5,7 @@
 #pragma once
 #include "counters.h"
 #include "intersectors.h"
+#include "ties.h"
 
 #if !defined(BBH_NO_SIMD) && !defined(__CUDACC__) && (defined(__SSE2__) || defined(_M_X64))
 #include <emmintrin.h>
@@ -120,8 +121,9 @@ BBH_HD uint32_t box_entry4(const WideNode& n, const Ray& r, float limit, float d
 // intersect_moller_trumbore (no FMA contraction: the build passes -ffp-contract=off), so a
 // triangle gives bitwise the same t, u, v whichever layout traced it. Returns the lanes that
 // hit in (tmin, best.t); the nearest of them is taken into best (with Hit::slot slot0 + lane).
-// TieByPrim: a hit at exactly best.t replaces it when its triangle index is lower (nearer_by_prim).
-template <bool TieByPrim = false>
+// Ties::LowerPrim: a hit at exactly best.t replaces it when its triangle index is lower
+// (nearer_by_prim).
+template <Ties TieRule = Ties::FirstFound>
 BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best, int32_t slot0) {
     float tt[kWideWidth], uu[kWideWidth], vv[kWideWidth];
     uint32_t mask;
@@ -155,7 +157,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best, int3
     ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpge_ps(u, zero), _mm_cmple_ps(u, one)));
     ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpge_ps(v, zero), _mm_cmple_ps(_mm_add_ps(u, v), one)));
     ok = _mm_and_ps(ok, _mm_and_ps(_mm_cmpgt_ps(t, _mm_set1_ps(r.tmin)),
-                                             TieByPrim ? _mm_cmple_ps(t, _mm_set1_ps(best.t))
+                                             (TieRule == Ties::LowerPrim) ? _mm_cmple_ps(t, _mm_set1_ps(best.t))
                                                        : _mm_cmplt_ps(t, _mm_set1_ps(best.t))));
     // padding lanes have prim = -1: the sign bit of the integer lane
     ok = _mm_andnot_ps(_mm_castsi128_ps(_mm_srai_epi32(_mm_load_si128((const __m128i*)b.prim), 31)), ok);
@@ -178,7 +180,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best, int3
         const float t = dot(e2, qv) * inv_det;
         // bitwise &, not &&: one predictable branch instead of six unpredictable ones
         const bool ok = (det != 0.0f) & (u >= 0.0f) & (u <= 1.0f) & (v >= 0.0f) & (u + v <= 1.0f) &
-                        (t > r.tmin) & (TieByPrim ? t <= best.t : t < best.t) & (b.prim[k] >= 0);
+                        (t > r.tmin) & ((TieRule == Ties::LowerPrim) ? t <= best.t : t < best.t) & (b.prim[k] >= 0);
         mask |= uint32_t(ok) << k;
         tt[k] = t; uu[k] = u; vv[k] = v;
     }
@@ -187,7 +189,7 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best, int3
     int found = -1;
     for (; mask; mask &= mask - 1) {
         const int k = lowest_bit(mask);
-        if (TieByPrim ? nearer_by_prim(tt[k], b.prim[k], best) : tt[k] < best.t) {
+        if ((TieRule == Ties::LowerPrim) ? nearer_by_prim(tt[k], b.prim[k], best) : tt[k] < best.t) {
             best.t = tt[k]; best.u = uu[k]; best.v = vv[k]; best.prim = b.prim[k]; best.slot = slot0 + k;
             found = k;
         }
@@ -195,9 +197,9 @@ BBH_HD int intersect_block_fast(const TriBlock& b, const Ray& r, Hit& best, int3
     return found;
 }
 
-// The watertight test on a block's triangles in lane order; TieByPrim as intersect_block_fast
+// The watertight test on a block's triangles in lane order; TieRule as intersect_block_fast
 // (the 8-wide walks: ties at equal t go to the lower triangle index, see tie_limit).
-template <bool TieByPrim = false>
+template <Ties TieRule = Ties::FirstFound>
 BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>& w, Hit& best, int32_t slot0) {
     int found = -1;
     for (int k = 0; k < kWideWidth; ++k) {
@@ -206,7 +208,7 @@ BBH_HD int intersect_block_robust(const TriBlock& b, const WatertightRay<float>&
         const Vec3 p1{b.p[1][0][k], b.p[1][1][k], b.p[1][2][k]};
         const Vec3 p2{b.p[2][0][k], b.p[2][1][k], b.p[2][2][k]};
         float t, u, v;
-        if (!TieByPrim ? intersect_watertight<float>(w, p0, p1, p2, best.t, t, u, v)
+        if (TieRule == Ties::FirstFound ? intersect_watertight<float>(w, p0, p1, p2, best.t, t, u, v)
                        : intersect_watertight<float>(w, p0, p1, p2, tie_limit(best.t), t, u, v) &&
                              nearer_by_prim(t, b.prim[k], best)) {
             best.t = t; best.u = u; best.v = v; best.prim = b.prim[k]; best.slot = slot0 + k;
@@ -225,7 +227,7 @@ BBH_HD bool test_wide_leaf(const WideView& w, int32_t first_block, uint32_t tris
         for (uint32_t k = 0; k < lanes && k < uint32_t(kWideWidth); ++k) counter.record_triangle_test();
         const int32_t slot0 = int32_t(kWideWidth * (uint32_t(first_block) + b));
         int found;
-        if constexpr (Isect::conservative_boxes) found = intersect_block_robust(w.blocks[first_block + b], rd, best, slot0);
+        if constexpr (Isect::is_robust) found = intersect_block_robust(w.blocks[first_block + b], rd, best, slot0);
         else found = intersect_block_fast(w.blocks[first_block + b], ray, best, slot0);
         if (AnyHit && found >= 0) return true;
     }
@@ -250,7 +252,7 @@ BBH_HD void traverse_wide(const WideView& w, const Ray& ray, const typename Isec
         if (tris == 0) {
             const WideNode& n = w.nodes[child];
             float dist[kWideWidth];
-            uint32_t mask = box_entry4<Isect::conservative_boxes>(n, ray, best.t, dist);
+            uint32_t mask = box_entry4<Isect::is_robust>(n, ray, best.t, dist);
             if (Counter::enabled)
                 for (int k = 0; k < kWideWidth; ++k) if (n.child[k] >= 0) counter.record_box_test();
             if (mask != 0) {
@@ -265,14 +267,14 @@ BBH_HD void traverse_wide(const WideView& w, const Ray& ray, const typename Isec
                 } else if (mask & (mask - 1)) {  // more than one child hit
                     // Sort the hit children (2..4) by entry distance, push all but the nearest.
                     int order[kWideWidth];
-                    int hits = 0;
+                    int hit_count = 0;
                     for (uint32_t m = mask; m; m &= m - 1) {
                         const int k = lowest_bit(m);
-                        int j = hits++;
+                        int j = hit_count++;
                         while (j > 0 && dist[order[j - 1]] > dist[k]) { order[j] = order[j - 1]; --j; }
                         order[j] = k;
                     }
-                    for (int j = hits - 1; j > 0; --j) {
+                    for (int j = hit_count - 1; j > 0; --j) {
                         const int k = order[j];
                         stack_child[sp] = n.child[k]; stack_tris[sp] = n.leaf_tris[k]; stack_t[sp] = dist[k];
                         ++sp;

@@ -3,8 +3,8 @@
 // blocks (eight triangles) per AVX step. Built by collapsing the binary tree
 // (src/wide_builder.cpp).
 //
-// One source, three targets: compiled with AVX2 (cpu_isa_avx2.cpp) or AVX-512
-// (cpu_isa_avx512.cpp) it uses those instructions; anywhere else (the default x86-64 build,
+// One source, three targets: compiled with AVX2 (src/isa/isa_avx2.cpp) or AVX-512
+// (src/isa/isa_avx512.cpp) it uses those instructions; anywhere else (the default x86-64 build,
 // the scalar test build, the CUDA device) it runs the plain loops below, with the very same
 // operations in the same order, so every target returns bitwise the same hits and counters.
 #pragma once
@@ -278,6 +278,8 @@ struct Watertight8 {
 
 // The steps of watertight8, also run on their own by the robust packets' shared-vertex leaves
 // (wide8_packet.h), which shear each vertex and evaluate each edge once for all its triangles.
+// Each of them, watertight8 and watertight_in_range is BBH_INLINED: their results are structs
+// of AVX registers, passed through memory by a call in the robust tests' innermost loops.
 // One vertex as the rays see it: sheared x, y, its coordinate error (intersect_robust's ea)
 // and its magnitude |x| + |y| + error (na). Its scaled z (sz * P[kz]) only enters t, after the
 // edges: computed there, it keeps the edges' registers free.
@@ -286,7 +288,7 @@ struct WatertightVertex8 {
 };
 
 // P: vertex - origin per axis (unpermuted); Pp: the same as (kx, ky, kz) of each pair's ray.
-__attribute__((always_inline)) inline WatertightVertex8 watertight_vertex8(const __m256 P[3], const __m256 Pp[3],
+BBH_INLINED WatertightVertex8 watertight_vertex8(const __m256 P[3], const __m256 Pp[3],
                                                                          __m256 sx, __m256 sy) {
     const __m256 sign = _mm256_set1_ps(-0.0f);
     auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
@@ -306,7 +308,7 @@ struct WatertightEdge8 {
     __m256 value, decided;
 };
 
-__attribute__((always_inline)) inline WatertightEdge8 watertight_edge8(const WatertightVertex8& from,
+BBH_INLINED WatertightEdge8 watertight_edge8(const WatertightVertex8& from,
                                                                      const WatertightVertex8& to) {
     const __m256 sign = _mm256_set1_ps(-0.0f);
     auto vabs = [&](__m256 x) { return _mm256_andnot_ps(sign, x); };
@@ -321,17 +323,17 @@ __attribute__((always_inline)) inline WatertightEdge8 watertight_edge8(const Wat
 
 // A decided edge's sign, in the sign bit only: a decided edge is neither zero nor NaN, so its
 // sign bit says whether it is negative.
-__attribute__((always_inline)) inline __m256 surely_positive(const WatertightEdge8& e) {
+BBH_INLINED __m256 surely_positive(const WatertightEdge8& e) {
     return _mm256_andnot_ps(e.value, e.decided);
 }
-__attribute__((always_inline)) inline __m256 surely_negative(const WatertightEdge8& e) {
+BBH_INLINED __m256 surely_negative(const WatertightEdge8& e) {
     return _mm256_and_ps(e.decided, e.value);
 }
 
 // A triangle from its edges e0 = (b, c), e1 = (c, a), e2 = (a, b), their decided masks s0..s2,
 // the proven-miss mask (one edge surely positive, one surely negative) and its vertices' scaled
 // z (za, zb, zc).
-__attribute__((always_inline)) inline Watertight8 watertight_triangle8(__m256 e0, __m256 e1, __m256 e2, __m256 s0,
+BBH_INLINED Watertight8 watertight_triangle8(__m256 e0, __m256 e1, __m256 e2, __m256 s0,
                                                                      __m256 s1, __m256 s2, __m256 miss, __m256 za,
                                                                      __m256 zb, __m256 zc) {
     const __m256 sign = _mm256_set1_ps(-0.0f);
@@ -346,8 +348,7 @@ __attribute__((always_inline)) inline Watertight8 watertight_triangle8(__m256 e0
     return Watertight8{e1, e2, det, tscaled, miss, decided};
 }
 
-// Inlined by force: as a call it returned its struct through memory (robust packets 8 % slower).
-__attribute__((always_inline)) inline Watertight8 watertight8(const __m256 A[3], const __m256 B[3], const __m256 C[3],
+BBH_INLINED Watertight8 watertight8(const __m256 A[3], const __m256 B[3], const __m256 C[3],
                                                               const __m256 Ap[3], const __m256 Bp[3],
                                                               const __m256 Cp[3], __m256 sx, __m256 sy, __m256 sz) {
     const WatertightVertex8 a = watertight_vertex8(A, Ap, sx, sy), b = watertight_vertex8(B, Bp, sx, sy),
@@ -361,7 +362,7 @@ __attribute__((always_inline)) inline Watertight8 watertight8(const __m256 A[3],
 }
 
 // intersect_robust's range test of a decided pair, tmin < t < tmax in scaled form.
-__attribute__((always_inline)) inline __m256 watertight_in_range(const Watertight8& f, __m256 tmin, __m256 tmax) {
+BBH_INLINED __m256 watertight_in_range(const Watertight8& f, __m256 tmin, __m256 tmax) {
     const __m256 tmin_det = _mm256_mul_ps(tmin, f.det), tmax_det = _mm256_mul_ps(tmax, f.det);
     const __m256 in_neg =
         _mm256_and_ps(_mm256_cmp_ps(f.tscaled, tmin_det, _CMP_LT_OQ), _mm256_cmp_ps(f.tscaled, tmax_det, _CMP_GT_OQ));
@@ -375,7 +376,7 @@ __attribute__((always_inline)) inline __m256 watertight_in_range(const Watertigh
 // decided/undecided split) runs in SIMD with the operations of intersect_robust in the same
 // order. Lanes that the float part cannot decide are handed to intersect_robust itself (its
 // double fallback). The lanes that pass against the incoming best.t are then accepted in lane
-// order against the running best.t, exactly as intersect_block_robust<true>'s loop does (ties
+// order against the running best.t, exactly as intersect_block_robust<Ties::LowerPrim>'s loop does (ties
 // at equal t to the lower triangle index: tie_limit, nearer_by_prim), so hits are bitwise
 // those of the scalar path and do not depend on the visiting order. AnyHit stops after the
 // first block with a hit.
@@ -460,7 +461,7 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
     auto slot0 = [first_block](uint32_t i) { return int32_t(kWideWidth * (uint32_t(first_block) + i)); };
     uint32_t i = 0;
 #if BBH_AVX2
-    if constexpr (!Isect::conservative_boxes) {
+    if constexpr (!Isect::is_robust) {
         if (blocks <= 2) {  // every leaf of up to eight triangles: one AVX step, no branch on its size
             const bool two = blocks == 2;
             return intersect_block_pair_fast<AnyHit>(b[0], b[two ? 1 : 0], ray, best, slot0(0), two ? 0xFFu : 0x0Fu) >= 0 &&
@@ -477,8 +478,8 @@ BBH_HD bool test_wide8_leaf(const Wide8View& w, int32_t first_block, uint32_t tr
 #endif
     for (; i < blocks; ++i) {
         int found;
-        if constexpr (Isect::conservative_boxes) found = intersect_block_robust<true>(b[i], rd, best, slot0(i));
-        else found = intersect_block_fast<true>(b[i], ray, best, slot0(i));
+        if constexpr (Isect::is_robust) found = intersect_block_robust<Ties::LowerPrim>(b[i], rd, best, slot0(i));
+        else found = intersect_block_fast<Ties::LowerPrim>(b[i], ray, best, slot0(i));
         if (AnyHit && found >= 0) return true;
     }
     return false;
@@ -593,18 +594,18 @@ private:
     BBH_HD_INLINED bool enter_node(const Wide8View& w) {
         const Node8& n = w.nodes[child];
         alignas(32) float dist[kWide8Width];
-        const uint32_t hits = box_entry8<Isect::conservative_boxes>(n, br, best.t, dist);
+        const uint32_t hit_mask = box_entry8<Isect::is_robust>(n, br, best.t, dist);
         if constexpr (Counter::enabled)
             for (int k = 0; k < kWide8Width; ++k) if (n.child[k] >= 0) counter.record_box_test();
-        if (hits == 0) return false;
+        if (hit_mask == 0) return false;
 #if BBH_AVX2
         // Incoherent rays miss the caches on most nodes: fetch every hit child's node (or
         // first triangle blocks) now, so that it arrives while this node is sorted and, for
         // the pushed ones, long before they are popped.
-        for (uint32_t m = w.prefetch ? hits : 0u; m; m &= m - 1) prefetch_child(w, n, lowest_bit(m));
+        for (uint32_t m = w.prefetch ? hit_mask : 0u; m; m &= m - 1) prefetch_child(w, n, lowest_bit(m));
 #endif
-        const int k0 = lowest_bit(hits);
-        const uint32_t rest = hits & (hits - 1);
+        const int k0 = lowest_bit(hit_mask);
+        const uint32_t rest = hit_mask & (hit_mask - 1);
         if (rest == 0) {  // one hit child
             go(n, k0);
             return true;
@@ -624,17 +625,17 @@ private:
         // Three or more: push all far-first, enter the last pushed (nearest).
 #if BBH_AVX2
         const __m256 vdist = _mm256_load_ps(dist);
-        const __m256i slots = sort_slots_far_first(vdist, hits);
+        const __m256i slots = sort_slots_far_first(vdist, hit_mask);
         auto lanes = [](const void* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); };
         _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_child + sp), _mm256_permutevar8x32_epi32(lanes(n.child), slots));
         _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
                             _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
         _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(vdist, slots));
-        sp += __builtin_popcount(hits);
+        sp += __builtin_popcount(hit_mask);
 #else
         int32_t keys[kWide8Width];
         int count = 0;
-        for (uint32_t m = hits; m; m &= m - 1) {  // insertion sort, largest key first
+        for (uint32_t m = hit_mask; m; m &= m - 1) {  // insertion sort, largest key first
             const int k = lowest_bit(m);
             const int32_t key = far_first_key(dist[k], k);
             int j = count++;

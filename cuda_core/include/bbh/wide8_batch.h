@@ -244,16 +244,16 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     using namespace detail;
     Wide8View w = make_wide8_view(bvh);
     w.shared = bvh.wide8_shared;
-    constexpr bool kFast = !Isect::conservative_boxes;
+    constexpr bool kFast = !Isect::is_robust;
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     // Incoherent groups: their fast rays on trees that outgrow the caches go through two
     // interleaved walks (wide8_walks.h), the others one by one.
-    const bool interleave = !Isect::conservative_boxes && w.prefetch;
+    const bool interleave = !Isect::is_robust && w.prefetch;
     struct NoWalks {  // robust mode's: two walks of its rays spill registers (measured slower)
         void add(const QueuedRay&) {}
         void run(const Wide8View&, const HitBatch&, CounterTotals&, bool) {}
     };
-    std::conditional_t<Isect::conservative_boxes, NoWalks, InterleavedWalks<AnyHit, Isect>> walks;
+    std::conditional_t<Isect::is_robust, NoWalks, InterleavedWalks<AnyHit, Isect>> walks;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
         if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
@@ -329,7 +329,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
         } else {  // one ray at a time
             typename Isect::RayData rd[kPacketLanes];
-            if constexpr (Isect::conservative_boxes) {
+            if constexpr (Isect::is_robust) {
                 watertight_rays(make_watertight_packet(p), r, rd);  // three divisions per ray, as a packet
             } else {
                 for (int k = 0; k < kPacketLanes; ++k) rd[k] = Isect::prepare(r[k]);

@@ -138,7 +138,7 @@ inline void watertight_rays(const WatertightPacket& wp, const Ray* r, Watertight
         out[k] = WatertightRay<float>{kx[k], ky[k], kz[k], sx[k], sy[k], sz[k], r[k].o, r[k].d, r[k].tmin};
 }
 
-__attribute__((always_inline)) inline void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
+BBH_INLINED void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
                                                                  Packet8& p, __m256 lanes, __m256 limit,
                                                                  const Ray* rays);
 
@@ -158,7 +158,7 @@ inline __m256 robust_leaf_limit(const Packet8& p) {
 // intersect_robust itself (its double fallback), so each pair is decided as the one-ray
 // robust walk decides it. Ties at equal t go to the lower triangle index (tie_limit,
 // nearer_by_prim), as there. Branch-free but for the rare undecided pairs, as the fast test.
-__attribute__((always_inline)) inline void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p,
+BBH_INLINED void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p,
                                                                           __m256 lanes, __m256 limit,
                                                                           const WatertightPacket& wp, const Ray* rays) {
     __m256 A[3], B[3], C[3];  // vertex - origin, per axis
@@ -175,8 +175,9 @@ __attribute__((always_inline)) inline void intersect_packet_triangle_robust(cons
 
 // The rest of intersect_packet_triangle_robust once the float part f of triangle (b, k) is
 // known for every ray: decided hits are taken in SIMD, undecided pairs go to intersect_robust.
-// The masks of f need only their sign bits.
-__attribute__((always_inline)) inline void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
+// The masks of f need only their sign bits. Both are BBH_INLINED (config.h), so that f stays in
+// registers from watertight8 to here.
+BBH_INLINED void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
                                                                  Packet8& p, __m256 lanes, __m256 limit,
                                                                  const Ray* rays) {
     const __m256 todo = _mm256_andnot_ps(f.miss, lanes);  // not proven misses
@@ -318,7 +319,7 @@ inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t chil
 template <bool AnyHit, class Isect>
 inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t lanes, Packet8& p) {
     if (w.node_count == 0 || lanes == 0) return;
-    constexpr bool kRobust = Isect::conservative_boxes;
+    constexpr bool kRobust = Isect::is_robust;
     WatertightPacket wp;
     if constexpr (kRobust) wp = make_watertight_packet(p);
     std::conditional_t<kRobust, SharedGroupLanes, NoSharedGroupLanes> group_lanes;
@@ -351,7 +352,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
             uint32_t entered[kWide8Width];
             float key[kWide8Width];
             int order[kWide8Width];
-            int hits = 0;
+            int hit_count = 0;
             for (int k = 0; k < kWide8Width && n.child[k] >= 0; ++k) {
                 __m256 lo_t[3], hi_t[3];
                 for (int a = 0; a < 3; ++a) {
@@ -387,25 +388,25 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
                 if (_mm256_testz_ps(in, in)) continue;
                 // Rays that missed get NaN, which no later "entry <= best" test passes (an
                 // entry of +inf does, as in the one-ray walk, while the best is +inf too).
-                tnear[hits] = _mm256_blendv_ps(nan, tn, in);
-                entered[hits] = uint32_t(_mm256_movemask_ps(in));
-                key[hits] = hmin(_mm256_blendv_ps(inf, tn, in));
-                order[hits++] = k;
+                tnear[hit_count] = _mm256_blendv_ps(nan, tn, in);
+                entered[hit_count] = uint32_t(_mm256_movemask_ps(in));
+                key[hit_count] = hmin(_mm256_blendv_ps(inf, tn, in));
+                order[hit_count++] = k;
                 if (w.prefetch) prefetch_child(w, n, k);
             }
-            if (hits > 0) {
+            if (hit_count > 0) {
                 // Push far-first (sorted by the packet's nearest entry), enter the nearest.
                 int idx[kWide8Width];
-                for (int i = 0; i < hits; ++i) {
+                for (int i = 0; i < hit_count; ++i) {
                     int j = i;
                     while (j > 0 && key[idx[j - 1]] < key[i]) { idx[j] = idx[j - 1]; --j; }
                     idx[j] = i;
                 }
-                for (int i = 0; i + 1 < hits; ++i) {
+                for (int i = 0; i + 1 < hit_count; ++i) {
                     const int h = idx[i];
                     stack[sp++] = PacketEntry{tnear[h], n.child[order[h]], n.leaf_tris[order[h]]};
                 }
-                const int h = idx[hits - 1];
+                const int h = idx[hit_count - 1];
                 child = n.child[order[h]];
                 tris = n.leaf_tris[order[h]];
                 active = entered[h];

@@ -74,7 +74,7 @@ private:
         const int64_t i = ray_[j].index;
         const bool hit = h.found();
         float t = h.t;
-        if constexpr (!Isect::conservative_boxes)  // the fast hit's t, refined (triangle.h: refined_t)
+        if constexpr (!Isect::is_robust)  // the fast hit's t, refined (triangle.h: refined_t)
             if (hit) t = refined_hit_t(w.blocks, h.slot, ray_[j].ray, t);
         out.write(i, hit, t * ray_[j].t_back, h.u, h.v, h.prim);
         totals.add_ray(hit);
