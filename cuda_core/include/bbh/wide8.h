@@ -120,6 +120,36 @@ BBH_HD Box8Ray make_box8_ray(const Ray& r, float fused_limit) {
     return b;
 }
 
+#if BBH_AVX2
+// The slab test's steps on eight lanes, shared by the one-ray test (eight children, one ray)
+// and the packet's (one child, eight rays: wide8_packet.h), so both round alike.
+// A plane's distance: fused (fast mode's fused_slab) or (plane - o) * inv.
+BBH_INLINED __m256 slab_fused8(__m256 plane, __m256 inv, __m256 o_inv) { return _mm256_fmsub_ps(plane, inv, o_inv); }
+BBH_INLINED __m256 slab_plain8(__m256 plane, __m256 o, __m256 inv) { return _mm256_mul_ps(_mm256_sub_ps(plane, o), inv); }
+
+// box.h's conservative rule for an axis whose direction component is exactly 0: the slab is
+// (-inf, inf) where o lies within [lo, hi], and empty (+inf, -inf) elsewhere.
+struct Slab8 {
+    __m256 enter, exit;
+};
+BBH_INLINED Slab8 zero_axis_slab8(__m256 o, __m256 lo, __m256 hi) {
+    const __m256 inf = _mm256_set1_ps(kInf), ninf = _mm256_set1_ps(-kInf);
+    const __m256 inside = _mm256_and_ps(_mm256_cmp_ps(o, lo, _CMP_GE_OQ), _mm256_cmp_ps(o, hi, _CMP_LE_OQ));
+    return Slab8{_mm256_blendv_ps(inf, ninf, inside), _mm256_blendv_ps(ninf, inf, inside)};
+}
+
+// Entry distance (into tnear) and the lanes that enter, from the three axes' entry and exit
+// distances: max of entries and tmin against min of exits and limit, the exit padded by
+// kSlabPad in robust mode.
+template <bool Conservative>
+BBH_INLINED __m256 slab_enter8(const __m256 t0[3], const __m256 t1[3], __m256 tmin, __m256 limit, __m256& tnear) {
+    tnear = _mm256_max_ps(_mm256_max_ps(t0[0], t0[1]), _mm256_max_ps(t0[2], tmin));
+    __m256 tfar = _mm256_min_ps(_mm256_min_ps(_mm256_min_ps(t1[0], t1[1]), t1[2]), limit);
+    if constexpr (Conservative) tfar = _mm256_mul_ps(tfar, _mm256_set1_ps(kSlabPad));
+    return _mm256_cmp_ps(tnear, tfar, _CMP_LE_OQ);
+}
+#endif
+
 // The eight slab tests of a node: entry distances into dist, hit children as a bit mask.
 // Conservative (robust mode) is box.h's conservative test: zero direction components exact,
 // exit distance padded by kSlabPad.
@@ -130,32 +160,27 @@ BBH_HD_INLINED uint32_t box_entry8(const Node8& n, const Box8Ray& r, float limit
     __m256 t0[3], t1[3];
     if (!Conservative && r.fused) {
         for (int a = 0; a < 3; ++a) {
-            t0[a] = _mm256_fmsub_ps(_mm256_load_ps(base + r.near_off[a]), r.vinv[a], r.vo_inv[a]);
-            t1[a] = _mm256_fmsub_ps(_mm256_load_ps(base + r.far_off[a]), r.vinv[a], r.vo_inv[a]);
+            t0[a] = slab_fused8(_mm256_load_ps(base + r.near_off[a]), r.vinv[a], r.vo_inv[a]);
+            t1[a] = slab_fused8(_mm256_load_ps(base + r.far_off[a]), r.vinv[a], r.vo_inv[a]);
         }
     } else {
         for (int a = 0; a < 3; ++a) {
-            t0[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.near_off[a]), r.vo[a]), r.vinv[a]);
-            t1[a] = _mm256_mul_ps(_mm256_sub_ps(_mm256_load_ps(base + r.far_off[a]), r.vo[a]), r.vinv[a]);
+            t0[a] = slab_plain8(_mm256_load_ps(base + r.near_off[a]), r.vo[a], r.vinv[a]);
+            t1[a] = slab_plain8(_mm256_load_ps(base + r.far_off[a]), r.vo[a], r.vinv[a]);
         }
     }
     if constexpr (Conservative) {
-        if (r.zero_axes) {
-            const __m256 inf = _mm256_set1_ps(kInf), ninf = _mm256_set1_ps(-kInf);
-            for (int a = 0; a < 3; ++a) {
-                if (!(r.zero_axes >> a & 1)) continue;
-                const __m256 inside = _mm256_and_ps(_mm256_cmp_ps(r.vo[a], _mm256_load_ps(n.lo[a]), _CMP_GE_OQ),
-                                                    _mm256_cmp_ps(r.vo[a], _mm256_load_ps(n.hi[a]), _CMP_LE_OQ));
-                t0[a] = _mm256_blendv_ps(inf, ninf, inside);
-                t1[a] = _mm256_blendv_ps(ninf, inf, inside);
-            }
+        for (uint32_t m = r.zero_axes; m; m &= m - 1) {
+            const int a = lowest_bit(m);
+            const Slab8 s = zero_axis_slab8(r.vo[a], _mm256_load_ps(n.lo[a]), _mm256_load_ps(n.hi[a]));
+            t0[a] = s.enter;
+            t1[a] = s.exit;
         }
     }
-    const __m256 tnear = _mm256_max_ps(_mm256_max_ps(t0[0], t0[1]), _mm256_max_ps(t0[2], r.vtmin));
-    __m256 tfar = _mm256_min_ps(_mm256_min_ps(_mm256_min_ps(t1[0], t1[1]), t1[2]), _mm256_set1_ps(limit));
-    if constexpr (Conservative) tfar = _mm256_mul_ps(tfar, _mm256_set1_ps(kSlabPad));
+    __m256 tnear;
+    const __m256 in = slab_enter8<Conservative>(t0, t1, r.vtmin, _mm256_set1_ps(limit), tnear);
     _mm256_storeu_ps(dist, tnear);
-    return uint32_t(_mm256_movemask_ps(_mm256_cmp_ps(tnear, tfar, _CMP_LE_OQ)));
+    return uint32_t(_mm256_movemask_ps(in));
 #else
     uint32_t mask = 0;
     for (int k = 0; k < kWide8Width; ++k) {

@@ -296,8 +296,9 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             same_octant = same_octant && (neg == 0 || neg == lanes);
         }
         const bool packet = __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree);
-        alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
-        alignas(32) int32_t prim[kPacketLanes], slot[kPacketLanes];
+        HitLanes group_hits;  // the group's hits lane by lane
+        auto &t = group_hits.t, &u = group_hits.u, &v = group_hits.v;
+        auto &prim = group_hits.prim, &slot = group_hits.slot;
         // Fast mode's lanes from too far (rare): each through the robust walk.
         auto trace_far = [&] {
             for (uint32_t m = far; m; m &= m - 1) {
@@ -324,9 +325,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         }
         if (packet) {
             traverse_wide8_packet<AnyHit, Isect>(w, r, lanes, p);
-            _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
-            _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
-            _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
+            group_hits.store(p);
         } else {  // one ray at a time
             typename Isect::RayData rd[kPacketLanes];
             if constexpr (Isect::is_robust) {

@@ -31,6 +31,25 @@ struct Packet8 {
     __m256i slot;    // Hit::slot of the best hit (fast mode)
 };
 
+// A packet's best hits lane by lane, as the one-ray code reads and writes them: stored from the
+// packet's registers and loaded back, the one shuffle between the two views.
+struct HitLanes {
+    alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
+    alignas(32) int32_t prim[kPacketLanes], slot[kPacketLanes];
+
+    BBH_INLINED void store(const Packet8& p) {
+        _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
+        _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
+    }
+    BBH_INLINED void load(Packet8& p) const {
+        p.t = _mm256_load_ps(t); p.u = _mm256_load_ps(u); p.v = _mm256_load_ps(v);
+        p.prim = _mm256_load_si256(reinterpret_cast<const __m256i*>(prim));
+        p.slot = _mm256_load_si256(reinterpret_cast<const __m256i*>(slot));
+    }
+    BBH_INLINED Hit hit(int k) const { return Hit{t[k], u[k], v[k], prim[k], slot[k]}; }
+};
+
 struct PacketEntry {
     __m256 tnear;  // entry distance per ray; NaN for rays that missed the box
     int32_t child;
@@ -192,23 +211,20 @@ BBH_INLINED void take_packet_hits_robust(const Watertight8& f, const TriBlock& b
     p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(prim), take));
     uint32_t undecided = uint32_t(_mm256_movemask_ps(_mm256_andnot_ps(f.decided, todo)));
     if (!undecided) return;
-    alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
-    alignas(32) int32_t pr[kPacketLanes];
-    _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(pr), p.prim);
+    HitLanes h;
+    h.store(p);
     const Vec3 q0{b.p[0][0][k], b.p[0][1][k], b.p[0][2][k]};
     const Vec3 q1{b.p[1][0][k], b.p[1][1][k], b.p[1][2][k]};
     const Vec3 q2{b.p[2][0][k], b.p[2][1][k], b.p[2][2][k]};
     for (; undecided; undecided &= undecided - 1) {
         const int i = lowest_bit(undecided);
         float ti, ui, vi;
-        if (!intersect_robust(RobustIntersector::prepare(rays[i]), q0, q1, q2, tie_limit(t[i]), ti, ui, vi) ||
-            !nearer_by_prim(ti, b.prim[k], Hit{t[i], u[i], v[i], pr[i]}))
+        if (!intersect_robust(RobustIntersector::prepare(rays[i]), q0, q1, q2, tie_limit(h.t[i]), ti, ui, vi) ||
+            !nearer_by_prim(ti, b.prim[k], h.hit(i)))
             continue;
-        t[i] = ti; u[i] = ui; v[i] = vi; pr[i] = b.prim[k];
+        h.t[i] = ti; h.u[i] = ui; h.v[i] = vi; h.prim[i] = b.prim[k];
     }
-    p.t = _mm256_load_ps(t); p.u = _mm256_load_ps(u); p.v = _mm256_load_ps(v);
-    p.prim = _mm256_load_si256(reinterpret_cast<const __m256i*>(pr));
+    h.load(p);
 }
 
 // A shared-leaf group's vertices and edges as seen by the packet's rays (bbh/shared_leaf.h),
@@ -296,21 +312,17 @@ inline __m256 lane_mask(uint32_t bits) {
 // One ray's walk from (child, tris) to the end of that subtree, seeded with lane k's best hit.
 template <bool AnyHit, class Isect>
 inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t child, uint32_t tris, Packet8& p) {
-    alignas(32) float t[8], u[8], v[8];
-    alignas(32) int32_t prim[8], slot[8];
-    _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
-    _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
+    HitLanes h;
+    h.store(p);
     Wide8Walk<AnyHit, Isect, ProductionMode> walk;
     walk.start(w, rays[k], Isect::prepare(rays[k]));
-    walk.best = Hit{t[k], u[k], v[k], prim[k], slot[k]};
+    walk.best = h.hit(k);
     walk.child = child;
     walk.tris = tris;
     while (walk.step(w)) {}
-    t[k] = walk.best.t; u[k] = walk.best.u; v[k] = walk.best.v; prim[k] = walk.best.prim; slot[k] = walk.best.slot;
-    p.t = _mm256_load_ps(t); p.u = _mm256_load_ps(u); p.v = _mm256_load_ps(v);
-    p.prim = _mm256_load_si256(reinterpret_cast<const __m256i*>(prim));
-    p.slot = _mm256_load_si256(reinterpret_cast<const __m256i*>(slot));
+    h.t[k] = walk.best.t; h.u[k] = walk.best.u; h.v[k] = walk.best.v; h.prim[k] = walk.best.prim;
+    h.slot[k] = walk.best.slot;
+    h.load(p);
 }
 
 // Closest hits of the rays in `lanes` (bits of rays[0..7]; each already in the tree's frame).
@@ -347,7 +359,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
         } else if (tris == 0) {
             const Node8& n = w.nodes[child];
             const __m256 act = lane_mask(active);
-            const __m256 inf = _mm256_set1_ps(kInf), ninf = _mm256_set1_ps(-kInf), nan = _mm256_set1_ps(__builtin_nanf(""));
+            const __m256 inf = _mm256_set1_ps(kInf), nan = _mm256_set1_ps(__builtin_nanf(""));
             __m256 tnear[kWide8Width];
             uint32_t entered[kWide8Width];
             float key[kWide8Width];
@@ -360,31 +372,28 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
                     // fast mode: the one-ray walk's fused planes (Box8Ray) in the lanes that take them
                     __m256 t0, t1;
                     if (all_fused) {
-                        t0 = _mm256_fmsub_ps(lo, p.inv[a], o_inv[a]);
-                        t1 = _mm256_fmsub_ps(hi, p.inv[a], o_inv[a]);
+                        t0 = slab_fused8(lo, p.inv[a], o_inv[a]);
+                        t1 = slab_fused8(hi, p.inv[a], o_inv[a]);
                     } else {
-                        t0 = _mm256_mul_ps(_mm256_sub_ps(lo, p.o[a]), p.inv[a]);
-                        t1 = _mm256_mul_ps(_mm256_sub_ps(hi, p.o[a]), p.inv[a]);
+                        t0 = slab_plain8(lo, p.o[a], p.inv[a]);
+                        t1 = slab_plain8(hi, p.o[a], p.inv[a]);
                         if constexpr (!kRobust) {
-                            t0 = _mm256_blendv_ps(t0, _mm256_fmsub_ps(lo, p.inv[a], o_inv[a]), fused);
-                            t1 = _mm256_blendv_ps(t1, _mm256_fmsub_ps(hi, p.inv[a], o_inv[a]), fused);
+                            t0 = _mm256_blendv_ps(t0, slab_fused8(lo, p.inv[a], o_inv[a]), fused);
+                            t1 = _mm256_blendv_ps(t1, slab_fused8(hi, p.inv[a], o_inv[a]), fused);
                         }
                     }
+                    // the one-ray test's near and far planes per lane (rounding is monotone)
                     lo_t[a] = _mm256_min_ps(t0, t1);
                     hi_t[a] = _mm256_max_ps(t0, t1);
                     if (axis_parallel) {  // box.h's conservative test: a zero component exactly
                         if (_mm256_testz_ps(zero_axis[a], zero_axis[a])) continue;
-                        const __m256 inside =
-                            _mm256_and_ps(_mm256_cmp_ps(p.o[a], _mm256_set1_ps(n.lo[a][k]), _CMP_GE_OQ),
-                                          _mm256_cmp_ps(p.o[a], _mm256_set1_ps(n.hi[a][k]), _CMP_LE_OQ));
-                        lo_t[a] = _mm256_blendv_ps(lo_t[a], _mm256_blendv_ps(inf, ninf, inside), zero_axis[a]);
-                        hi_t[a] = _mm256_blendv_ps(hi_t[a], _mm256_blendv_ps(ninf, inf, inside), zero_axis[a]);
+                        const Slab8 s = zero_axis_slab8(p.o[a], lo, hi);
+                        lo_t[a] = _mm256_blendv_ps(lo_t[a], s.enter, zero_axis[a]);
+                        hi_t[a] = _mm256_blendv_ps(hi_t[a], s.exit, zero_axis[a]);
                     }
                 }
-                const __m256 tn = _mm256_max_ps(_mm256_max_ps(lo_t[0], lo_t[1]), _mm256_max_ps(lo_t[2], p.tmin));
-                __m256 tf = _mm256_min_ps(_mm256_min_ps(_mm256_min_ps(hi_t[0], hi_t[1]), hi_t[2]), p.t);
-                if constexpr (kRobust) tf = _mm256_mul_ps(tf, _mm256_set1_ps(kSlabPad));
-                const __m256 in = _mm256_and_ps(act, _mm256_cmp_ps(tn, tf, _CMP_LE_OQ));
+                __m256 tn;
+                const __m256 in = _mm256_and_ps(act, slab_enter8<kRobust>(lo_t, hi_t, p.tmin, p.t, tn));
                 if (_mm256_testz_ps(in, in)) continue;
                 // Rays that missed get NaN, which no later "entry <= best" test passes (an
                 // entry of +inf does, as in the one-ray walk, while the best is +inf too).
