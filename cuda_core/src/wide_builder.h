@@ -1,8 +1,8 @@
-// Collapses a built binary tree into the 4-wide and 8-wide layouts (wide.h, wide8.h).
+// Collapses a built binary tree into the 4-wide and 8-wide layouts (wide.h, wide8_node.h).
 #pragma once
 #include <vector>
 #include "bbh/wide.h"
-#include "bbh/wide8.h"
+#include "bbh/wide8_node.h"
 #include "builder.h"
 
 namespace bbh {
@@ -15,7 +15,7 @@ struct WideTree {
 
 WideTree collapse_to_wide(const BuiltTree& tree);
 
-// The 8-wide layout (wide8.h) with its own triangle blocks.
+// The 8-wide layout (wide8_node.h) with its own triangle blocks.
 struct Wide8Tree {
     std::vector<Node8> nodes;
     std::vector<TriBlock> blocks;

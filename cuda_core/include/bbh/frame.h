@@ -34,7 +34,7 @@ constexpr int kCoordBits = 119;
 // tests/test_core_far_origins.py holds fast mode to Mitsuba's counts from 2^4 to 2^30 E.
 constexpr int kFarOriginBits = 6;
 
-// The fused 8-wide slab planes (wide8.h: plane * inv - o * inv, one rounding) add the rounding
+// The fused 8-wide slab planes (wide8_slab.h: plane * inv - o * inv, one rounding) add the rounding
 // of o * inv, an error of eps |o| |inv| in t that does not shrink with the distance to the box:
 // for a mesh far from the world's origin (|o| >> E) it culls boxes that the ray enters, and the
 // packet and one-ray walks, which visit in different orders, then disagree. Fused planes are
