@@ -244,24 +244,23 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     using namespace detail;
     Wide8View w = make_wide8_view(bvh);
     w.shared = bvh.wide8_shared;
-    constexpr bool kFast = !Isect::conservative_boxes;
+    constexpr bool kFast = !Isect::is_robust;
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     // Incoherent groups: their fast rays on trees that outgrow the caches go through two
     // interleaved walks (wide8_walks.h), the others one by one.
-    const bool interleave = !Isect::conservative_boxes && w.prefetch;
+    const bool interleave = !Isect::is_robust && w.prefetch;
     struct NoWalks {  // robust mode's: two walks of its rays spill registers (measured slower)
         void add(const QueuedRay&) {}
         void run(const Wide8View&, const HitBatch&, CounterTotals&, bool) {}
     };
-    std::conditional_t<Isect::conservative_boxes, NoWalks, InterleavedWalks<AnyHit, Isect>> walks;
+    std::conditional_t<Isect::is_robust, NoWalks, InterleavedWalks<AnyHit, Isect>> walks;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
         if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
             for (int64_t i = first; i < first + count; ++i) {
                 ProductionMode c;
                 trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
-                ++totals.rays;
-                totals.hits += out.prim[i] >= 0;
+                totals.add_ray(out.prim[i] >= 0);
             }
             continue;
         }
@@ -297,8 +296,9 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             same_octant = same_octant && (neg == 0 || neg == lanes);
         }
         const bool packet = __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree);
-        alignas(32) float t[kPacketLanes], u[kPacketLanes], v[kPacketLanes];
-        alignas(32) int32_t prim[kPacketLanes], slot[kPacketLanes];
+        HitLanes group_hits;  // the group's hits lane by lane
+        auto &t = group_hits.t, &u = group_hits.u, &v = group_hits.v;
+        auto &prim = group_hits.prim, &slot = group_hits.slot;
         // Fast mode's lanes from too far (rare): each through the robust walk.
         auto trace_far = [&] {
             for (uint32_t m = far; m; m &= m - 1) {
@@ -314,25 +314,21 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                     walks.add(QueuedRay{r[k], first + k, t_back[k]});
                     continue;
                 }
+                // not traced: a miss; from too far: its robust walk's hit (the only lanes set)
                 const bool hit = (far >> k & 1) && prim[k] >= 0;
-                out.t[first + k] = hit ? t[k] * t_back[k] : kInf;
-                out.u[first + k] = hit ? u[k] : 0.0f;
-                out.v[first + k] = hit ? v[k] : 0.0f;
-                out.prim[first + k] = hit ? prim[k] : -1;
-                ++totals.rays;
-                totals.hits += hit;
+                if (far >> k & 1) out.write(first + k, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
+                else out.write_miss(first + k);
+                totals.add_ray(hit);
             }
             walks.run(w, out, totals, false);
             continue;
         }
         if (packet) {
             traverse_wide8_packet<AnyHit, Isect>(w, r, lanes, p);
-            _mm256_store_ps(t, p.t); _mm256_store_ps(u, p.u); _mm256_store_ps(v, p.v);
-            _mm256_store_si256(reinterpret_cast<__m256i*>(prim), p.prim);
-            _mm256_store_si256(reinterpret_cast<__m256i*>(slot), p.slot);
+            group_hits.store(p);
         } else {  // one ray at a time
             typename Isect::RayData rd[kPacketLanes];
-            if constexpr (Isect::conservative_boxes) {
+            if constexpr (Isect::is_robust) {
                 watertight_rays(make_watertight_packet(p), r, rd);  // three divisions per ray, as a packet
             } else {
                 for (int k = 0; k < kPacketLanes; ++k) rd[k] = Isect::prepare(r[k]);
@@ -356,12 +352,8 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         for (int k = 0; k < count; ++k) {
             const int64_t i = first + k;
             const bool hit = (traced >> k & 1) && prim[k] >= 0;
-            out.t[i] = hit ? t[k] * t_back[k] : kInf;
-            out.u[i] = hit ? u[k] : 0.0f;
-            out.v[i] = hit ? v[k] : 0.0f;
-            out.prim[i] = hit ? prim[k] : -1;
-            ++totals.rays;
-            totals.hits += hit;
+            out.write(i, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
+            totals.add_ray(hit);
         }
     }
     walks.run(w, out, totals, true);
