@@ -86,3 +86,21 @@ def test_cli_render_writes_exr_and_png(tmp_path, capsys):
     assert out.is_file() and out.with_suffix(".png").is_file()
     assert "render time" in text and "mesh BBH" in text and "shadow rays" in text and "shape plugin" in text
     assert mi.Bitmap(str(out)).channel_count() == 3
+
+
+@pytest.mark.parametrize("member", [False, True])
+def test_a_mesh_of_2_24_triangles_is_refused_naming_the_limit(member):
+    # A hit carries its triangle as a float (traced_shape.h), exact below 2^24: one more and
+    # neighbouring triangles would be confused silently. A group's member is checked when it
+    # loads, since its own BBH may be built later, inside Embree's callbacks.
+    import numpy as np
+
+    mi.set_variant("llvm_ad_rgb")
+    n = 1 << 24
+    mesh = mi.Mesh("big", vertex_count=3, face_count=n)
+    params = mi.traverse(mesh)
+    params["vertex_positions"] = mi.Float([0, 0, 0, 1, 0, 0, 0, 1, 0])
+    params["faces"] = mi.UInt32(np.tile(np.array([0, 1, 2], np.uint32), n))
+    params.update()
+    with pytest.raises(Exception, match="16777216 triangles, more than one bbh shape traces"):
+        mi.load_dict({"type": "bbh", "mesh": mesh, "group_member": member})

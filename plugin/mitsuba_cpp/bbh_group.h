@@ -33,9 +33,9 @@ public:
             Throw("bbh group: no member bbh shapes");
         m_params = Member::accel_params(props);
         HostMeshes host = host_meshes();
-        if (host.faces.size() / 3 >= (size_t(1) << 24)) {
+        if (host.faces.size() / 3 >= Base::kMaxTriangles) {
             // Hits carry the triangle as an exactly representable float: the members trace
-            // themselves instead, each within that limit.
+            // themselves instead, each within that limit (checked when they load).
             Log(Warn, "bbh group: %zu triangles in all, too many for one BBH; its %zu members are traced one by one",
                 host.faces.size() / 3, m_members.size());
             m_members.clear();

@@ -293,7 +293,10 @@ public:
             check_buffer_sizes(keys.empty() ? names : mesh_keys);
             if (edited("faces")) {
                 const HostMesh host = host_mesh();
-                checked("faces", [&] { bbh::check_faces(host.faces.data(), host.face_count(), host.vertex_count()); });
+                checked("faces", [&] {
+                    Base::check_triangle_count(host.face_count());
+                    bbh::check_faces(host.faces.data(), host.face_count(), host.vertex_count());
+                });
             }
             m_mesh->parameters_changed(mesh_keys);
             if (!geometry_key.empty()) {
@@ -354,6 +357,7 @@ protected:
         std::call_once(m_accel_once, [this] {
             const HostMesh host = host_mesh();
             try {
+                Base::check_triangle_count(host.face_count());
                 m_accel = std::make_unique<bbh::MeshAccel>(host.vertices.data(), host.vertex_count(), host.faces.data(),
                                                            host.face_count(), m_params);
             } catch (const std::invalid_argument &e) {
@@ -364,10 +368,12 @@ protected:
     }
 
 private:
-    // What MeshAccel would refuse, refused when a member is loaded.
+    // What accel() would refuse, refused when a member is loaded (its BBH may be built later,
+    // inside Embree's callbacks, which must not throw).
     void check_mesh_for_the_core() const {
         const HostMesh host = host_mesh();
         try {
+            Base::check_triangle_count(host.face_count());
             bbh::check_vertices(host.vertices.data(), host.vertex_count());
             bbh::check_faces(host.faces.data(), host.face_count(), host.vertex_count());
         } catch (const std::invalid_argument &e) {

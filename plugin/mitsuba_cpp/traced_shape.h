@@ -3,6 +3,9 @@
 // wavefronts. Shared by the bbh shape over one mesh and the group over several (bbh_group.h).
 // Part of the bbh shape plugin: compiled with the wheel's ABI flags.
 #pragma once
+#include <stdexcept>
+#include <string>
+
 #include <mitsuba/render/shape.h>
 
 #include "mesh_accel.h"
@@ -21,6 +24,13 @@ public:
     // shape): the triangle in prim_uv.x, and in prim_uv.y a tag that no barycentric takes,
     // -1 - k for member k of a group (bbh_group.h), -1 for a shape over one mesh.
     static constexpr float kTriangleInUvTag = -1.f;
+    // ... and the triangle as a float, exact below 2^24: one BBH traces at most that many.
+    static constexpr size_t kMaxTriangles = size_t(1) << 24;
+    static void check_triangle_count(size_t count) {
+        if (count >= kMaxTriangles)
+            throw std::invalid_argument(std::to_string(count) + " triangles, more than one bbh shape traces (at most " +
+                                        std::to_string(kMaxTriangles - 1) + ": a hit carries its triangle as a float)");
+    }
 
     template <typename FloatP, typename Ray3fP>
     std::tuple<dr::mask_t<FloatP>, FloatP, Point<FloatP, 2>, dr::uint32_array_t<FloatP>, dr::uint32_array_t<FloatP>>
