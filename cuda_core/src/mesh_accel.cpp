@@ -112,6 +112,7 @@ struct MeshAccel::Impl {
         batch.count = r.count;
         TraceOptions o = options;
         o.any_hit = any_hit;
+        o.refine_t = !any_hit;  // occluded() reads only whether a ray hits
         const CounterTotals totals = trace_serial(view, batch, out, o);
         if (options.counters) {
             rays.fetch_add(totals.rays, std::memory_order_relaxed);

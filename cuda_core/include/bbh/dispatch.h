@@ -12,6 +12,9 @@ struct TraceOptions {
     bool robust = false;
     bool counters = false;
     bool packets = true;  // the 8-wide CPU traversal may trace coherent rays as packets
+    // false: the caller reads only which rays hit (occlusion queries of the Mitsuba plugin), so
+    // the 8-wide CPU batches leave fast mode's hit distances unrefined (triangle.h: refined_t)
+    bool refine_t = true;
 };
 
 template <bool B> using Bool = std::integral_constant<bool, B>;

@@ -1,18 +1,23 @@
 // The CPU batch loop of the 8-wide traversal in production mode (fast or robust tests, no
-// counters; closest or any hit): groups of eight rays that head the same way go through the
-// packet traversal (wide8_packet.h), other rays one by one, or in fast mode on trees that
-// outgrow the caches two at a time (wide8_walks.h). Host code for the AVX2 and AVX-512 builds.
+// counters; closest or any hit): each group of eight rays is split into coherent groups
+// (coherent_packets: a narrow cone of directions from nearby origins, as one pixel's camera
+// rays or its shadow rays toward one light), each traced as a packet (in fast mode by the
+// interval test of wide8_frustum.h, else wide8_packet.h), and the other rays one by one, or in
+// fast mode on trees that outgrow the caches two at a time (wide8_walks.h). Host code for the
+// AVX2 and AVX-512 builds.
 //
 // Packets pay where a group's rays visit the same nodes: coherent camera rays trace about twice
 // as fast, and the icosahedron's one-node tree 1.6x for any rays, while for the article's
 // incoherent rays on larger trees (the bunny, Suzanne) packets lose each ray's own near-to-far
 // order below the root and were slower (python -m bbh.comparisons.packet_benchmark; README).
-// Hence the test below: a shared direction octant (camera rays, rays toward one light), or a
-// tree of a few nodes, which every ray of a packet visits anyway.
+// Hence coherent groups, and on a tree of a few nodes, which every ray visits anyway, the
+// whole group as one packet. A packet of shadow rays toward two lights (Mitsuba's `direct`
+// picks a light per sample) is two coherent groups.
 #pragma once
 #include <type_traits>
 
 #include "ray_batch.h"
+#include "wide8_frustum.h"
 #include "wide8_packet.h"
 #include "wide8_walks.h"
 
@@ -161,6 +166,56 @@ inline uint32_t far_origin_lanes(const FastModeLimits& lim, const Packet8& p) {
     return ~uint32_t(_mm256_movemask_ps(in)) & 0xFFu;
 }
 
+// The groups of lanes that a batch group traces by the interval test (wide8_frustum.h): rays
+// that visit nearly the same nodes, which a narrow cone of directions and nearby origins
+// suggest. Lane by lane, the first lane left leads a group of the lanes left whose direction
+// lies within about 5.7 degrees of its own (cos^2 >= kConeCos2) and whose origin lies within
+// `spread` of its own on every axis; groups of at least kPacketMinRays are kept. Camera rays
+// of a pixel, and shadow rays toward one light from a pixel's hits, form one group each (a
+// packet of shadow rays toward two lights is two groups); wider cones (a rough lobe's rays)
+// widen the interval ray past what its nodes' rays enter. Returns the number of groups written.
+constexpr float kConeCos2 = 0.99f;
+
+inline int coherent_packets(const Packet8& p, uint32_t lanes, float spread, uint32_t groups[8]) {
+    if (uint32_t(__builtin_popcount(lanes)) < uint32_t(kPacketMinRays)) return 0;
+    alignas(32) float o[3][kPacketLanes], d[3][kPacketLanes];
+    for (int a = 0; a < 3; ++a) { _mm256_store_ps(o[a], p.o[a]); _mm256_store_ps(d[a], p.d[a]); }
+    const __m256 dd = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(p.d[0], p.d[0]), _mm256_mul_ps(p.d[1], p.d[1])),
+                                    _mm256_mul_ps(p.d[2], p.d[2]));
+    const __m256 sign = _mm256_set1_ps(-0.0f), limit = _mm256_set1_ps(spread);
+    int n = 0;
+    for (uint32_t left = lanes; uint32_t(__builtin_popcount(left)) >= uint32_t(kPacketMinRays);) {
+        const int k = lowest_bit(left);
+        __m256 dot = _mm256_setzero_ps(), near = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+        for (int a = 0; a < 3; ++a) {
+            dot = _mm256_add_ps(dot, _mm256_mul_ps(p.d[a], _mm256_set1_ps(d[a][k])));
+            const __m256 gap = _mm256_andnot_ps(sign, _mm256_sub_ps(p.o[a], _mm256_set1_ps(o[a][k])));
+            near = _mm256_and_ps(near, _mm256_cmp_ps(gap, limit, _CMP_LE_OQ));
+        }
+        const __m256 dk = _mm256_set1_ps(d[0][k] * d[0][k] + d[1][k] * d[1][k] + d[2][k] * d[2][k]);
+        const __m256 cone = _mm256_and_ps(
+            _mm256_cmp_ps(dot, _mm256_setzero_ps(), _CMP_GT_OQ),
+            _mm256_cmp_ps(_mm256_mul_ps(dot, dot), _mm256_mul_ps(_mm256_set1_ps(kConeCos2), _mm256_mul_ps(dd, dk)), _CMP_GE_OQ));
+        const uint32_t same = (left & uint32_t(_mm256_movemask_ps(_mm256_and_ps(cone, near)))) | (1u << k);
+        left &= ~same;
+        if (uint32_t(__builtin_popcount(same)) >= uint32_t(kPacketMinRays)) groups[n++] = same;
+    }
+    return n;
+}
+
+// How far apart the origins of one packet may lie (coherent_packets): 1/64 of the mesh's
+// largest extent, in the tree's frame (the fused planes' limit is four extents: frame.h).
+inline float packet_origin_spread(const Wide8View& w) { return w.fused_origin_limit * (1.0f / (4.0f * 64.0f)); }
+
+// Whether the rays in `lanes` head into one direction octant.
+inline bool same_octant(const Packet8& p, uint32_t lanes) {
+    for (int a = 0; a < 3; ++a) {
+        const uint32_t neg = uint32_t(_mm256_movemask_ps(p.d[a])) & lanes;
+        if (neg != 0 && neg != lanes) return false;
+    }
+    return true;
+}
+
 // refined_t (triangle.h) of the hits in `lanes` of a group: t[k] of lane k's hit on the
 // triangle at Hit::slot slot[k], ray r[k]. The operations of refined_t in the same order, in
 // AVX2 double four lanes at a time (IEEE operations: bitwise the scalar results). The
@@ -225,6 +280,27 @@ __attribute__((noinline)) void refined_t_lanes(const TriBlock* blocks, uint32_t 
     _mm256_store_ps(t, _mm256_blendv_ps(_mm256_load_ps(t), tf, _mm256_and_ps(in, use)));
 }
 
+// The groups of a batch group traced as packets (hits into p). In fast mode the first
+// `interval` of them (coherent_packets' groups) through the interval test (wide8_frustum.h)
+// where it applies; the others through the packet traversal (wide8_packet.h).
+template <bool AnyHit, class Isect>
+BBH_INLINED void trace_groups(const Wide8View& w, const Ray* r, const uint32_t* groups, int count, int interval,
+                              Packet8& p) {
+    int g = 0;
+    if constexpr (!Isect::is_robust) {
+        if (interval > 0) {
+            __m256 o_inv[3];
+            const __m256 fused = fused_lanes(p, w.fused_origin_limit, o_inv);
+            for (; g < interval; ++g) {
+                FrustumRay f;
+                if (make_frustum_ray(p, groups[g], fused, f)) traverse_wide8_frustum<AnyHit>(w, r, groups[g], f, o_inv, p);
+                else traverse_wide8_packet<AnyHit, Isect>(w, r, groups[g], p);
+            }
+        }
+    }
+    for (; g < count; ++g) traverse_wide8_packet<AnyHit, Isect>(w, r, groups[g], p);
+}
+
 // Fast mode's rays from origins too far for the fast tests: the robust one-ray walk. Out of
 // line, so that its code does not crowd the fast loops' (see refined_t_lanes).
 template <bool AnyHit>
@@ -240,20 +316,23 @@ __attribute__((noinline)) Hit robust_wide8_walk(const Wide8View& w, const Ray& r
 
 template <bool AnyHit, class Isect>
 void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
-                       CounterTotals& totals) {
+                       CounterTotals& totals, bool refine_t = true) {
     using namespace detail;
     Wide8View w = make_wide8_view(bvh);
     w.shared = bvh.wide8_shared;
     constexpr bool kFast = !Isect::is_robust;
     const bool small_tree = w.node_count <= kPacketTreeNodes;
+    const float spread = packet_origin_spread(w);
     // Incoherent groups: their fast rays on trees that outgrow the caches go through two
     // interleaved walks (wide8_walks.h), the others one by one.
     const bool interleave = !Isect::is_robust && w.prefetch;
     struct NoWalks {  // robust mode's: two walks of its rays spill registers (measured slower)
         void add(const QueuedRay&) {}
         void run(const Wide8View&, const HitBatch&, CounterTotals&, bool) {}
+        bool refine_t = true;
     };
     std::conditional_t<Isect::is_robust, NoWalks, InterleavedWalks<AnyHit, Isect>> walks;
+    walks.refine_t = refine_t;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
         if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
@@ -290,12 +369,19 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         for (int k = 0; k < kPacketLanes; ++k)
             r[k] = Ray{{o[0][k], o[1][k], o[2][k]}, {d[0][k], d[1][k], d[2][k]}, {inv[0][k], inv[1][k], inv[2][k]},
                        tmin[k], tmax[k]};
-        bool same_octant = true;
-        for (int a = 0; a < 3; ++a) {
-            const uint32_t neg = uint32_t(_mm256_movemask_ps(p.d[a])) & lanes;
-            same_octant = same_octant && (neg == 0 || neg == lanes);
+        // The lanes traced as packets: each coherent group (coherent_packets), then the rest
+        // below; the others one by one.
+        uint32_t groups[8];
+        int group_count = coherent_packets(p, lanes, spread, groups);
+        const int interval_groups = group_count;
+        uint32_t single_lanes = lanes;
+        for (int g = 0; g < group_count; ++g) single_lanes &= ~groups[g];
+        // The rest as one packet of wide8_packet.h where they share a direction octant, or on a
+        // tree of a few nodes (which every ray visits anyway) whatever their directions.
+        if ((small_tree || same_octant(p, single_lanes)) && __builtin_popcount(single_lanes) >= kPacketMinRays) {
+            groups[group_count++] = single_lanes;
+            single_lanes = 0;
         }
-        const bool packet = __builtin_popcount(lanes) >= kPacketMinRays && (same_octant || small_tree);
         HitLanes group_hits;  // the group's hits lane by lane
         auto &t = group_hits.t, &u = group_hits.u, &v = group_hits.v;
         auto &prim = group_hits.prim, &slot = group_hits.slot;
@@ -307,54 +393,55 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                 t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
             }
         };
-        if (!packet && interleave) {
-            if (far) trace_far();
-            for (int k = 0; k < count; ++k) {
-                if (lanes >> k & 1) {
-                    walks.add(QueuedRay{r[k], first + k, t_back[k]});
-                    continue;
-                }
-                // not traced: a miss; from too far: its robust walk's hit (the only lanes set)
-                const bool hit = (far >> k & 1) && prim[k] >= 0;
-                if (far >> k & 1) out.write(first + k, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
-                else out.write_miss(first + k);
-                totals.add_ray(hit);
-            }
-            walks.run(w, out, totals, false);
-            continue;
+        trace_groups<AnyHit, Isect>(w, r, groups, group_count, interval_groups, p);
+        group_hits.store(p);  // lanes not traced as packets: tmax (or -inf), no hit
+        // The other lanes: in the interleaved walks (which write their own hits), or one by one.
+        const uint32_t walked = interleave ? single_lanes : 0u;
+        for (uint32_t m = walked; m; m &= m - 1) {
+            const int k = lowest_bit(m);
+            walks.add(QueuedRay{r[k], first + k, t_back[k]});
         }
-        if (packet) {
-            traverse_wide8_packet<AnyHit, Isect>(w, r, lanes, p);
-            group_hits.store(p);
-        } else {  // one ray at a time
+        if (single_lanes && !interleave) {
             typename Isect::RayData rd[kPacketLanes];
             if constexpr (Isect::is_robust) {
                 watertight_rays(make_watertight_packet(p), r, rd);  // three divisions per ray, as a packet
             } else {
-                for (int k = 0; k < kPacketLanes; ++k) rd[k] = Isect::prepare(r[k]);
+                for (uint32_t m = single_lanes; m; m &= m - 1) rd[lowest_bit(m)] = Isect::prepare(r[lowest_bit(m)]);
             }
-            for (int k = 0; k < kPacketLanes; ++k) {
+            for (uint32_t m = single_lanes; m; m &= m - 1) {
+                const int k = lowest_bit(m);
                 Hit h;
                 h.t = r[k].tmax;
-                if (lanes >> k & 1) {
-                    ProductionMode c;
-                    traverse_wide8<AnyHit, Isect>(w, r[k], rd[k], h, c);
-                }
+                ProductionMode c;
+                traverse_wide8<AnyHit, Isect>(w, r[k], rd[k], h, c);
                 t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim; slot[k] = h.slot;
             }
         }
         if constexpr (kFast) {  // the fast hits' t, refined (triangle.h: refined_t)
-            const uint32_t found = lanes & ~uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
+            const uint32_t found = lanes & ~walked & ~uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
                                                 _mm256_load_si256(reinterpret_cast<const __m256i*>(prim)))));
-            refined_t_lanes(w.blocks, bvh.wide8_block_count, slot, p.o, p.d, p.tmin, _mm256_load_ps(tmax), found, t);
+            if (refine_t)
+                refined_t_lanes(w.blocks, bvh.wide8_block_count, slot, p.o, p.d, p.tmin, _mm256_load_ps(tmax), found, t);
             if (far) trace_far();
         }
-        for (int k = 0; k < count; ++k) {
-            const int64_t i = first + k;
-            const bool hit = (traced >> k & 1) && prim[k] >= 0;
-            out.write(i, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
-            totals.add_ray(hit);
+        if (count == kPacketLanes) {
+            // The group's hits in four vector stores; walked lanes get theirs when their walk
+            // ends (after these stores: walks.run below).
+            const uint32_t found = traced & ~walked &
+                                   ~uint32_t(_mm256_movemask_ps(_mm256_load_ps(reinterpret_cast<const float*>(prim))));
+            group_hits.write(out, first, found, t_back);
+            totals.rays += uint64_t(kPacketLanes - __builtin_popcount(walked));
+            totals.hits += uint64_t(__builtin_popcount(found));
+        } else {
+            for (int k = 0; k < count; ++k) {
+                if (walked >> k & 1) continue;
+                const int64_t i = first + k;
+                const bool hit = (traced >> k & 1) && prim[k] >= 0;
+                out.write(i, hit, t[k] * t_back[k], u[k], v[k], prim[k]);
+                totals.add_ray(hit);
+            }
         }
+        if (walked) walks.run(w, out, totals, false);
     }
     walks.run(w, out, totals, true);
 }

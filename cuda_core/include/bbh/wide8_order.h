@@ -46,7 +46,7 @@ inline __m256i sort_layer(__m256i key, __m256i partner) {
 // 0..popcount(mask)-1: the 19-comparator sorting network for eight keys, six layers of a
 // shuffle, a min, a max and a blend each, branch-free (the branches of an insertion sort
 // mispredict on incoherent rays).
-inline __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
+BBH_INLINED __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
     const __m256i slot = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     __m256i bits = _mm256_castps_si256(dist);
     bits = _mm256_xor_si256(bits, _mm256_srli_epi32(_mm256_srai_epi32(bits, 31), 1));

@@ -31,6 +31,13 @@ struct Packet8 {
     __m256i slot;    // Hit::slot of the best hit (fast mode)
 };
 
+// The lanes whose bit is set, as a mask.
+inline __m256 lane_mask(uint32_t bits) {
+    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
+    return _mm256_castsi256_ps(
+        _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
+}
+
 // A packet's best hits lane by lane, as the one-ray code reads and writes them: stored from the
 // packet's registers and loaded back, the one shuffle between the two views.
 struct HitLanes {
@@ -48,6 +55,18 @@ struct HitLanes {
         p.slot = _mm256_load_si256(reinterpret_cast<const __m256i*>(slot));
     }
     BBH_INLINED Hit hit(int k) const { return Hit{t[k], u[k], v[k], prim[k], slot[k]}; }
+    // Rays first..first+7 of out as HitBatch::write writes them: lanes in `found` their hit
+    // (t times t_back: back in the caller's units), the others a miss.
+    BBH_INLINED void write(const HitBatch& out, int64_t first, uint32_t found, const float* t_back) const {
+        const __m256 use = lane_mask(found);
+        _mm256_storeu_ps(out.t + first, _mm256_blendv_ps(_mm256_set1_ps(kInf),
+                                                         _mm256_mul_ps(_mm256_load_ps(t), _mm256_loadu_ps(t_back)), use));
+        _mm256_storeu_ps(out.u + first, _mm256_and_ps(_mm256_load_ps(u), use));
+        _mm256_storeu_ps(out.v + first, _mm256_and_ps(_mm256_load_ps(v), use));
+        _mm256_storeu_ps(reinterpret_cast<float*>(out.prim + first),
+                         _mm256_blendv_ps(_mm256_castsi256_ps(_mm256_set1_epi32(-1)),
+                                          _mm256_load_ps(reinterpret_cast<const float*>(prim)), use));
+    }
 };
 
 struct PacketEntry {
@@ -303,10 +322,18 @@ inline void intersect_packet_leaf_shared(const SharedLeafTable& table, int32_t l
 // Robust packets keep a shared-leaf group's lanes while they walk the tree; fast ones nothing.
 struct NoSharedGroupLanes {};
 
-inline __m256 lane_mask(uint32_t bits) {
-    const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
-    return _mm256_castsi256_ps(
-        _mm256_cmpeq_epi32(_mm256_and_si256(_mm256_set1_epi32(int(bits)), bit), bit));
+
+// The lanes that take the fused slab planes (Box8Ray::fused, lane by lane), and o * inv
+// (o_inv) per lane.
+BBH_INLINED __m256 fused_lanes(const Packet8& p, float fused_origin_limit, __m256 o_inv[3]) {
+    __m256 fused = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
+    const __m256 fused_limit = _mm256_set1_ps(fused_origin_limit);
+    for (int a = 0; a < 3; ++a) {
+        o_inv[a] = _mm256_mul_ps(p.o[a], p.inv[a]);
+        fused = _mm256_and_ps(fused, finite_lanes(o_inv[a]));
+        fused = _mm256_and_ps(fused, _mm256_cmp_ps(_mm256_andnot_ps(_mm256_set1_ps(-0.0f), p.o[a]), fused_limit, _CMP_LE_OQ));
+    }
+    return fused;
 }
 
 // One ray's walk from (child, tris) to the end of that subtree, seeded with lane k's best hit.
@@ -339,13 +366,8 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     for (int a = 0; a < 3; ++a) zero_axis[a] = _mm256_cmp_ps(p.d[a], _mm256_setzero_ps(), _CMP_EQ_OQ);
     const __m256 any_zero = _mm256_or_ps(_mm256_or_ps(zero_axis[0], zero_axis[1]), zero_axis[2]);
     const bool axis_parallel = kRobust && !_mm256_testz_ps(any_zero, any_zero);
-    __m256 o_inv[3], fused = _mm256_castsi256_ps(_mm256_set1_epi32(-1));  // lanes as Box8Ray::fused
-    const __m256 fused_limit = _mm256_set1_ps(w.fused_origin_limit);
-    for (int a = 0; a < 3; ++a) {
-        o_inv[a] = _mm256_mul_ps(p.o[a], p.inv[a]);
-        fused = _mm256_and_ps(fused, finite_lanes(o_inv[a]));
-        fused = _mm256_and_ps(fused, _mm256_cmp_ps(_mm256_andnot_ps(_mm256_set1_ps(-0.0f), p.o[a]), fused_limit, _CMP_LE_OQ));
-    }
+    __m256 o_inv[3];
+    const __m256 fused = fused_lanes(p, w.fused_origin_limit, o_inv);
     const bool all_fused = !kRobust && _mm256_movemask_ps(fused) == 0xFF;
     uint32_t done = 0;  // any-hit: rays that have their hit
     PacketEntry stack[kWide8Stack];

@@ -28,6 +28,7 @@ template <bool AnyHit, class Isect>
 class InterleavedWalks {
 public:
     static constexpr int kWalks = 2;
+    bool refine_t = true;  // false: hit distances unrefined (TraceOptions::refine_t)
 
     // Queues a ray. At most kQueue between two calls of run.
     void add(const QueuedRay& q) { queue_[queued_++] = q; }
@@ -75,7 +76,7 @@ private:
         const bool hit = h.found();
         float t = h.t;
         if constexpr (!Isect::is_robust)  // the fast hit's t, refined (triangle.h: refined_t)
-            if (hit) t = refined_hit_t(w.blocks, h.slot, ray_[j].ray, t);
+            if (hit && refine_t) t = refined_hit_t(w.blocks, h.slot, ray_[j].ray, t);
         out.write(i, hit, t * ray_[j].t_back, h.u, h.v, h.prim);
         totals.add_ray(hit);
     }
