@@ -1,11 +1,15 @@
-"""The packet benchmark: the 8-wide traversal with packets (coherent groups of eight rays, and
-every group on a tree of a few nodes) against the one-ray path, on the article's incoherent
-rays and on a pinhole camera's coherent ones, closest and any hit, in one run.
+"""The packet benchmark: the 8-wide traversal with packets against the one-ray path, and fast
+mode's coherent groups by the interval test (wide8_frustum.h) against the packet traversal
+(wide8_packet.h), on the article's incoherent rays, a pinhole camera's rows, one pixel's
+samples side by side (Mitsuba's wavefront order) and shadow rays from those samples' hits
+toward one of two lights per ray, closest and any hit, in one run.
 
     python -m bbh.comparisons.packet_benchmark [--rays 1000000] [--repeats 5] [--json]
 
-Both paths return the same hits (tests/test_core_packets.py); rows quote medians of
-interleaved repeats and the one-ray path's time over the packet path's ("speed-up")."""
+Every path returns the same hits (tests/test_core_packets.py); rows quote medians of
+interleaved repeats: "packets" is the default (coherent groups by the interval test), "packet
+traversal" the same groups by wide8_packet.h, "speed-up" the one-ray path's time over the
+default's."""
 from __future__ import annotations
 
 import argparse
@@ -15,47 +19,67 @@ import statistics
 import time
 
 import bbh
-from bbh.core import packets, set_packets
-from bbh.rays import camera_rays
+from bbh.core import interval_packets, packets, set_interval_packets, set_packets
+from bbh.rays import camera_rays, pixel_sample_rays, two_light_shadow_rays
 
 MESHES = ("bunny", "suzanne", "ico")
 
 
-def run(rays: int = 1_000_000, repeats: int = 5, meshes=MESHES, progress=None) -> list[dict]:
+# The three ways a trace may take: (packets on, interval test on), packets without the
+# interval test, and the one-ray path.
+MODES = {"packets": (True, True), "packet_traversal": (True, False), "one_ray": (False, True)}
+
+
+def ray_sets(v, f, bvh, rays: int) -> dict:
+    """(origins, directions, tmax or None) of each set, about `rays` rays each."""
     side = max(1, int(math.isqrt(rays)))
+    pixels = max(1, int(math.isqrt(max(1, rays // 8))))
+    po, pd = pixel_sample_rays(v, pixels, pixels, 8)
+    first = bvh.trace(po, pd, traversal="wide8")
+    hit = first.prim >= 0
+    so, sd, smax = two_light_shadow_rays(v, po[hit] + pd[hit] * (first.t[hit, None] * 0.9999))
+    return {"article": (*bbh.article_rays(v, side * side), None), "camera": (*camera_rays(v, side, side), None),
+            "pixel samples": (po, pd, None), "shadows": (so, sd, smax)}
+
+
+def run(rays: int = 1_000_000, repeats: int = 5, meshes=MESHES, progress=None) -> list[dict]:
     rows = []
-    before = packets()
+    before = packets(), interval_packets()
     try:
         for mesh in meshes:
             v, f = bbh.named_mesh(mesh)
             bvh = bbh.BBH(v, f, builder="sah")
-            sets = {"article": bbh.article_rays(v, side * side), "camera": camera_rays(v, side, side)}
-            for label, (o, d) in sets.items():
+            for label, (o, d, tmax) in ray_sets(v, f, bvh, rays).items():
                 for any_hit in (False, True):
-                    bvh.trace(o, d, traversal="wide8", any_hit=any_hit)  # first touch out of the timing
-                    times = {True: [], False: []}
+                    bvh.trace(o, d, tmax=tmax, traversal="wide8", any_hit=any_hit)  # first touch out of the timing
+                    times = {mode: [] for mode in MODES}
                     for _ in range(repeats):
-                        for on in (True, False):
+                        for mode, (on, interval) in MODES.items():
                             set_packets(on)
+                            set_interval_packets(interval)
                             start = time.perf_counter()
-                            bvh.trace(o, d, traversal="wide8", any_hit=any_hit)
-                            times[on].append(time.perf_counter() - start)
-                    on, off = statistics.median(times[True]), statistics.median(times[False])
+                            bvh.trace(o, d, tmax=tmax, traversal="wide8", any_hit=any_hit)
+                            times[mode].append(time.perf_counter() - start)
+                    med = {mode: statistics.median(t) for mode, t in times.items()}
                     rows.append({"mesh": mesh, "rays": label, "query": "any hit" if any_hit else "closest",
-                                 "count": len(o), "packets_mrays_per_s": len(o) / on / 1e6,
-                                 "one_ray_mrays_per_s": len(o) / off / 1e6, "speedup": off / on})
+                                 "count": len(o), "packets_mrays_per_s": len(o) / med["packets"] / 1e6,
+                                 "packet_traversal_mrays_per_s": len(o) / med["packet_traversal"] / 1e6,
+                                 "one_ray_mrays_per_s": len(o) / med["one_ray"] / 1e6,
+                                 "speedup": med["one_ray"] / med["packets"]})
                     if progress is not None:
                         progress.update(1)
     finally:
-        set_packets(before)
+        set_packets(before[0])
+        set_interval_packets(before[1])
     return rows
 
 
 def markdown(rows: list[dict]) -> str:
-    lines = ["| mesh | rays | query | packets Mrays/s | one-ray Mrays/s | speed-up |", "|---|---|---|---|---|---|"]
+    lines = ["| mesh | rays | rays per set | query | packets Mrays/s | packet traversal Mrays/s | one-ray Mrays/s | speed-up |",
+             "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['mesh']} | {r['rays']} | {r['query']} | {r['packets_mrays_per_s']:.2f} | "
-                     f"{r['one_ray_mrays_per_s']:.2f} | {r['speedup']:.2f}x |")
+        lines.append(f"| {r['mesh']} | {r['rays']} | {r['count']:,} | {r['query']} | {r['packets_mrays_per_s']:.2f} | "
+                     f"{r['packet_traversal_mrays_per_s']:.2f} | {r['one_ray_mrays_per_s']:.2f} | {r['speedup']:.2f}x |")
     return "\n".join(lines)
 
 
@@ -70,10 +94,10 @@ def main(argv=None) -> None:
         p.error("--rays and --repeats must be at least 1")
     from tqdm import tqdm
 
-    with tqdm(total=len(MESHES) * 4, desc="packet benchmark", unit="row") as bar:
+    with tqdm(total=len(MESHES) * 8, desc="packet benchmark", unit="row") as bar:
         rows = run(args.rays, args.repeats, progress=bar)
     print(json.dumps(rows, indent=1) if args.json else
-          f"{rows[0]['count']:,} rays per set, median of {args.repeats}, threads: all\n\n" + markdown(rows))
+          f"median of {args.repeats} interleaved repeats, threads: all\n\n" + markdown(rows))
 
 
 if __name__ == "__main__":

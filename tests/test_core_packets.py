@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 import bbh
-from bbh.core import isa, set_isa, supported_isas
+from bbh.core import interval_packets, isa, set_interval_packets, set_isa, supported_isas
+from bbh.rays import pixel_sample_rays, two_light_shadow_rays
 from helpers import MESHES, mesh_arrays, mesh_rays, plane_t
 from test_core_agreement import assert_same_closest_hits
 
@@ -386,21 +387,6 @@ def test_issue_bunny_moved_by_1e5_eight_rays_from_one_origin(restore_isa):
     assert (one_ray.hit != ref.hit).mean() < 0.01
 
 
-def pixel_sample_rays(v: np.ndarray, width: int = 48, height: int = 40, spp: int = 8, seed: int = 3):
-    """Mitsuba's wavefront order: each pixel's spp jittered samples side by side, so that a
-    group of eight is one pixel's (the coherent groups of coherent_packets, wide8_batch.h)."""
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    c, e = 0.5 * (lo + hi), float((hi - lo).max())
-    rng = np.random.default_rng(seed)
-    px = np.repeat(np.arange(width * height), spp)
-    x = ((px % width) + rng.random(px.size)) / width - 0.5
-    y = ((px // width) + rng.random(px.size)) / height - 0.5
-    d = np.stack([x, -y, np.full(x.size, -1.5)], axis=1)
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = np.broadcast_to(c + np.array([0.0, 0.0, 2.0 * e]), d.shape)
-    return np.ascontiguousarray(o, np.float32), d.astype(np.float32), c, e
-
-
 @pytest.mark.parametrize("offset", [0.0, 1e3])
 @pytest.mark.parametrize("mesh", MESHES)
 def test_coherent_groups_match_the_one_ray_path(mesh, offset, restore_isa):
@@ -410,24 +396,46 @@ def test_coherent_groups_match_the_one_ray_path(mesh, offset, restore_isa):
     any-hit queries hit exactly where it hits, on the mesh and on a copy far from the origin."""
     v, f = mesh_arrays(mesh)
     v = (v + np.float32(offset)).astype(np.float32)
-    o, d, c, e = pixel_sample_rays(v)
+    o, d = pixel_sample_rays(v, 48, 40)
     bvh = bbh.BBH(v, f, builder="sah")
     camera = bvh.trace(o, d, traversal="wide8", counters=True)
     assert camera.hit.mean() > 0.2, "the camera must see the mesh"
     hit = camera.prim >= 0
-    p = o[hit] + d[hit] * (camera.t[hit, None] * np.float32(0.9999))
-    lights = np.array([c + [e, 2 * e, e], c + [-e, 2 * e, 0.5 * e]], np.float32)
-    to = lights[np.random.default_rng(4).integers(0, 2, len(p))] - p
-    dist = np.linalg.norm(to, axis=1)
-    so, sd = p.astype(np.float32), (to / dist[:, None]).astype(np.float32)
-    smax = (dist * 0.999).astype(np.float32)
+    so, sd, smax = two_light_shadow_rays(v, o[hit] + d[hit] * (camera.t[hit, None] * np.float32(0.9999)))
     shadow_closest = bvh.trace(so, sd, tmax=smax, traversal="wide8", counters=True)
     shadow_any = bvh.trace(so, sd, tmax=smax, traversal="wide8", any_hit=True, counters=True)
     assert 0.05 < shadow_any.hit.mean() < 0.95, "some shadow rays must be blocked, others not"
-    for name in supported_isas():
-        set_isa(name)
-        label = f"{mesh}+{offset}/{name}"
-        assert_bitwise(bvh.trace(o, d, traversal="wide8"), camera, label + " camera")
-        assert_bitwise(bvh.trace(so, sd, tmax=smax, traversal="wide8"), shadow_closest, label + " shadow")
-        np.testing.assert_array_equal(bvh.trace(so, sd, tmax=smax, traversal="wide8", any_hit=True).hit,
-                                      shadow_any.hit, err_msg=label + " occlusion")
+    try:
+        for name in supported_isas():
+            set_isa(name)
+            for interval in (True, False):  # the interval test, or the packet traversal
+                set_interval_packets(interval)
+                label = f"{mesh}+{offset}/{name}/interval={interval}"
+                assert_bitwise(bvh.trace(o, d, traversal="wide8"), camera, label + " camera")
+                assert_bitwise(bvh.trace(so, sd, tmax=smax, traversal="wide8"), shadow_closest, label + " shadow")
+                np.testing.assert_array_equal(bvh.trace(so, sd, tmax=smax, traversal="wide8", any_hit=True).hit,
+                                              shadow_any.hit, err_msg=label + " occlusion")
+    finally:
+        set_interval_packets(True)
+
+
+def test_interval_packets_switch():
+    assert interval_packets() is True
+    assert set_interval_packets(False) is True and interval_packets() is False
+    assert set_interval_packets(True) is False and interval_packets() is True
+    with pytest.raises((TypeError, ValueError)):
+        set_interval_packets("no")
+
+
+def test_packet_benchmark_restores_the_switches():
+    """The packet benchmark's three modes over its four ray sets, on a small run: a row per set
+    and query, and the packet and interval switches as they were."""
+    from bbh.comparisons import packet_benchmark
+
+    set_interval_packets(True)
+    rows = packet_benchmark.run(rays=4000, repeats=1, meshes=("ico",))
+    assert [(r["rays"], r["query"]) for r in rows] == [
+        (s, q) for s in ("article", "camera", "pixel samples", "shadows") for q in ("closest", "any hit")]
+    assert all(r["packets_mrays_per_s"] > 0 and r["packet_traversal_mrays_per_s"] > 0 and r["one_ray_mrays_per_s"] > 0
+               for r in rows)
+    assert bbh.core.packets() and interval_packets()

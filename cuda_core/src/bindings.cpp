@@ -203,6 +203,10 @@ NB_MODULE(_core, m) {
           "Whether the 8-wide CPU traversal traces coherent groups of rays as packets.");
     m.def("set_packets", [](bool enabled) { bbh::set_packets(enabled); }, "enabled"_a,
           "Turns packet tracing on or off for later traces (BBH_PACKETS=0 turns it off at start-up).");
+    m.def("interval_packets", []() { return bbh::interval_packets_enabled(); },
+          "Whether fast mode's coherent groups of rays take the interval test (else the packet traversal).");
+    m.def("set_interval_packets", [](bool enabled) { bbh::set_interval_packets(enabled); }, "enabled"_a,
+          "Turns the interval test of coherent groups on or off for later traces.");
     m.def("set_isa",
           [](const std::string& name) {
               bbh::Isa isa;

@@ -78,6 +78,7 @@ CounterTotals trace_range(const IsaEntry& isa, const BBHView& bvh, const RayBatc
                           const TraceOptions& opt, int64_t begin, int64_t end) {
     TraceOptions o = opt;
     o.packets = opt.packets && packets_enabled();
+    o.interval = opt.interval && interval_packets_enabled();
     uint64_t t[4] = {0, 0, 0, 0};
     isa.trace(&bvh, &rays, &out, &o, begin, end, t);
     return CounterTotals{t[0], t[1], t[2], t[3]};

@@ -125,6 +125,12 @@ const IsaEntry& isa_for(int traversal) {
 bool packets_enabled() { return packets_state().load(std::memory_order_relaxed); }
 void set_packets(bool enabled) { packets_state().store(enabled, std::memory_order_relaxed); }
 
+namespace {
+std::atomic<bool> g_interval_packets{true};
+}  // namespace
+bool interval_packets_enabled() { return g_interval_packets.load(std::memory_order_relaxed); }
+void set_interval_packets(bool enabled) { g_interval_packets.store(enabled, std::memory_order_relaxed); }
+
 const char* environment_problem() {
     isa_state();
     packets_state();

@@ -55,6 +55,11 @@ bool set_isa(Isa isa);
 // turned off (set_packets, or BBH_PACKETS=0 at start-up), which benchmarks the one-ray path.
 bool packets_enabled();
 void set_packets(bool enabled);
+// Whether fast mode's coherent groups take the interval test (wide8_frustum.h) rather than the
+// packet traversal (wide8_packet.h): on unless turned off (set_interval_packets), which
+// benchmarks the one against the other (python -m bbh.comparisons.packet_benchmark).
+bool interval_packets_enabled();
+void set_interval_packets(bool enabled);
 
 // What is wrong with the environment variables BBH_ISA and BBH_PACKETS, read at start-up
 // (an empty string when nothing is): an unknown or unsupported ISA name, a BBH_PACKETS that

@@ -242,6 +242,23 @@ def set_packets(enabled: bool) -> bool:
     return previous
 
 
+def interval_packets() -> bool:
+    """Whether fast mode's coherent groups of rays (a pixel's camera rays, its shadow rays
+    toward one light) are traced by the interval test (wide8_frustum.h), else by the packet
+    traversal (wide8_packet.h)."""
+    return bool(_core.interval_packets())
+
+
+def set_interval_packets(enabled: bool) -> bool:
+    """Turns the interval test of coherent groups on or off for later traces; returns the
+    previous setting. Hits are the same either way: a benchmark switch
+    (python -m bbh.comparisons.packet_benchmark)."""
+    enabled = check_flag(enabled, "enabled")
+    previous = interval_packets()
+    _core.set_interval_packets(enabled)
+    return previous
+
+
 def set_isa(name: str) -> str:
     """Forces the instruction set of later traces (the environment variable BBH_ISA does the
     same at import); returns the previous one. Raises ValueError for one this CPU lacks."""

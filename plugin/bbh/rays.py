@@ -49,3 +49,37 @@ def camera_rays(vertices, width: int = 1000, height: int = 1000) -> tuple[np.nda
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     o = np.broadcast_to(center + np.array([0.0, 0.0, 2.0 * extent]), d.shape)
     return np.ascontiguousarray(o, np.float32), d.astype(np.float32)
+
+
+def pixel_sample_rays(vertices, width: int = 256, height: int = 256, spp: int = 8,
+                      seed: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """The camera of camera_rays in Mitsuba's wavefront order: each pixel's spp jittered samples
+    side by side (a group of eight rays is one pixel's when spp is a multiple of 8)."""
+    width = check_int_range(width, "width", 1, 2**20)
+    height = check_int_range(height, "height", 1, 2**20)
+    spp = check_int_range(spp, "spp", 1, 2**20)
+    v = np.asarray(vertices, np.float64)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    center, extent = 0.5 * (lo + hi), float((hi - lo).max())
+    rng = np.random.default_rng(seed)
+    px = np.repeat(np.arange(width * height), spp)
+    x = ((px % width) + rng.random(px.size)) / width - 0.5
+    y = ((px // width) + rng.random(px.size)) / height - 0.5
+    d = np.stack([x, -y, np.full(x.size, -1.5)], axis=1)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    o = np.broadcast_to(center + np.array([0.0, 0.0, 2.0 * extent]), d.shape)
+    return np.ascontiguousarray(o, np.float32), d.astype(np.float32)
+
+
+def two_light_shadow_rays(vertices, points, seed: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Shadow rays from points (N,3) toward one of two point lights above the mesh, picked per
+    ray as Mitsuba's `direct` picks a light per sample: (origins, unit directions, tmax just
+    short of the light)."""
+    v = np.asarray(vertices, np.float64)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    c, e = 0.5 * (lo + hi), float((hi - lo).max())
+    lights = np.array([c + [e, 2 * e, e], c + [-e, 2 * e, 0.5 * e]])
+    p = np.asarray(points, np.float64)
+    to = lights[np.random.default_rng(seed).integers(0, 2, len(p))] - p
+    dist = np.linalg.norm(to, axis=1)
+    return (p.astype(np.float32), (to / dist[:, None]).astype(np.float32), (dist * 0.999).astype(np.float32))

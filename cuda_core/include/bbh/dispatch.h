@@ -15,6 +15,7 @@ struct TraceOptions {
     // false: the caller reads only which rays hit (occlusion queries of the Mitsuba plugin), so
     // the 8-wide CPU batches leave fast mode's hit distances unrefined (triangle.h: refined_t)
     bool refine_t = true;
+    bool interval = true;  // fast mode's coherent groups by the interval test (wide8_frustum.h)
 };
 
 template <bool B> using Bool = std::integral_constant<bool, B>;

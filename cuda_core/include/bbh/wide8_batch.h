@@ -316,7 +316,7 @@ __attribute__((noinline)) Hit robust_wide8_walk(const Wide8View& w, const Ray& r
 
 template <bool AnyHit, class Isect>
 void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t begin, int64_t end,
-                       CounterTotals& totals, bool refine_t = true) {
+                       CounterTotals& totals, bool refine_t = true, bool interval = true) {
     using namespace detail;
     Wide8View w = make_wide8_view(bvh);
     w.shared = bvh.wide8_shared;
@@ -373,7 +373,9 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         // below; the others one by one.
         uint32_t groups[8];
         int group_count = coherent_packets(p, lanes, spread, groups);
-        const int interval_groups = group_count;
+        // The interval test pays on trees that outgrow the caches (the bunny's); on cached ones
+        // (Suzanne's, the icosahedron's) the packet traversal measured faster (packet_benchmark).
+        const int interval_groups = interval && w.prefetch ? group_count : 0;
         uint32_t single_lanes = lanes;
         for (int g = 0; g < group_count; ++g) single_lanes &= ~groups[g];
         // The rest as one packet of wide8_packet.h where they share a direction octant, or on a

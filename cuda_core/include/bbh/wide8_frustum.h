@@ -13,6 +13,10 @@
 // tested per ray with that ray's own exact slab test of the leaf's box (the packet's, hence
 // the one-ray walk's), and only rays that pass test its triangles.
 //
+// Used on trees that outgrow the caches (Wide8View::prefetch), where it measured faster than the
+// packet traversal (python -m bbh.comparisons.packet_benchmark: the bunny's pixel samples and
+// shadow rays); on cached trees (Suzanne, the icosahedron) the packet traversal was.
+//
 // Hits are bitwise the one-ray walk's: every box holds its children's boxes (stored boxes are
 // nested, builder.h: stored_box), so a ray that passes a leaf's exact test passes each
 // ancestor's exact test with the same limit (rounding is monotone in the plane), and the order

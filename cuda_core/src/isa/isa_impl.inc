@@ -46,7 +46,7 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
             // Production queries: coherent groups of rays as packets (wide8_batch.h).
             if constexpr (decltype(T)::value == Traversal::Wide8 && !decltype(C)::value) {
                 if (opt.packets) {
-                    trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, begin, end, local, opt.refine_t);
+                    trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, begin, end, local, opt.refine_t, opt.interval);
                     to_array(local, totals);
                     return;
                 }
