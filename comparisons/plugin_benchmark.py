@@ -2,6 +2,7 @@
 meshes, scene by scene, in one run (llvm_ad_rgb; the shape-plugin route of `bbh render`):
 
     python -m bbh.comparisons.plugin_benchmark [--scenes NAME,...] [--repeats 3] [--json]
+    python -m bbh.comparisons.plugin_benchmark --profile bbh|mesh [--scenes ...] [--repeats N]
 
 Scenes (camera rays and short rays, where Embree's own triangle packets are cheapest, and many
 meshes, where every entry into a `bbh` shape's box is a callback):
@@ -187,6 +188,25 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
     return {"variant": "llvm_ad_rgb", "repeats": repeats, "rows": rows, "geometric_mean_ratio": geo}
 
 
+def profile(scenes, kind: str, repeats: int, work: Path | None = None) -> dict:
+    """Renders each scene over one tracer only (kind 'mesh' or 'bbh'), once untimed and then
+    `repeats` times: a run for a profiler, whose samples then belong to that tracer alone."""
+    import bbh.mitsuba  # noqa: F401  (the plugin)
+    import drjit as dr
+    import mitsuba as mi
+
+    mi.set_variant("llvm_ad_rgb")
+    mi.set_log_level(mi.LogLevel.Error)
+    work = work or Path("out") / "plugin_benchmark"
+    seconds = {}
+    for sc in scenes:
+        s = load(mi, sc, kind, work)
+        _timed(mi, dr, s, sc.spp, 0)
+        seconds[sc.name] = statistics.median(_timed(mi, dr, s, sc.spp, r + 1) for r in range(repeats))
+        del s
+    return {"variant": "llvm_ad_rgb", "tracer": kind, "repeats": repeats, "median_seconds": seconds}
+
+
 def parse_scenes(text: str) -> tuple:
     by_name = {s.name: s for s in SCENES}
     names = [n.strip() for n in text.split(",") if n.strip()]
@@ -205,9 +225,20 @@ def main(argv=None) -> int:
     p.add_argument("--scenes", type=parse_scenes, default=SCENES, help="comma-separated names (default: all)")
     p.add_argument("--repeats", type=int, default=3, help="timed renders per scene and tracer (default 3)")
     p.add_argument("--json", action="store_true")
+    p.add_argument("--profile", choices=("mesh", "bbh"), default=None,
+                   help="render over this tracer only and print the median seconds: a run to profile, "
+                        "e.g. perf record -- python -m bbh.comparisons.plugin_benchmark --profile bbh ...")
     a = p.parse_args(argv)
     if a.repeats < 1:
         p.error("--repeats must be at least 1")
+    if a.profile:
+        out = profile(a.scenes, a.profile, a.repeats)
+        if a.json:
+            emit_json(out)
+        else:
+            for name, sec in out["median_seconds"].items():
+                print(f"{name}: {sec:.3f} s over {a.profile} (median of {a.repeats})")
+        return 0
     with tqdm(total=len(a.scenes) * a.repeats, desc="plugin benchmark", disable=a.json) as bar:
         out = run(a.scenes, a.repeats, progress=bar)
     if a.json:

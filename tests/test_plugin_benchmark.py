@@ -1,0 +1,25 @@
+"""The plugin benchmark's profiling mode (--profile): one tracer's renders only, so that a
+profiler's samples belong to it."""
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bbh.comparisons import plugin_benchmark
+
+
+def test_profile_renders_one_tracer(capsys):
+    (scene,) = plugin_benchmark.parse_scenes("icosahedron")
+    small = plugin_benchmark.BenchScene(scene.name, 16, 4, scene.xml)
+    for kind in ("mesh", "bbh"):
+        out = plugin_benchmark.profile((small,), kind, 1)
+        assert out["tracer"] == kind and out["median_seconds"]["icosahedron"] > 0
+    assert plugin_benchmark.main(["--profile", "bbh", "--scenes", "icosahedron", "--repeats", "1", "--json"]) == 0
+    printed = json.loads(capsys.readouterr().out)
+    assert printed["tracer"] == "bbh" and set(printed["median_seconds"]) == {"icosahedron"}
+
+
+def test_profile_refuses_an_unknown_tracer():
+    with pytest.raises(SystemExit):
+        plugin_benchmark.main(["--profile", "embree", "--scenes", "icosahedron"])
