@@ -176,23 +176,22 @@ inline uint32_t far_origin_lanes(const FastModeLimits& lim, const Packet8& p) {
 // widen the interval ray past what its nodes' rays enter. Returns the number of groups written.
 constexpr float kConeCos2 = 0.99f;
 
-inline int coherent_packets(const Packet8& p, uint32_t lanes, float spread, uint32_t groups[8]) {
+// r: the lanes' Rays, as p holds them.
+inline int coherent_packets(const Packet8& p, const Ray* r, uint32_t lanes, float spread, uint32_t groups[8]) {
     if (uint32_t(__builtin_popcount(lanes)) < uint32_t(kPacketMinRays)) return 0;
-    alignas(32) float o[3][kPacketLanes], d[3][kPacketLanes];
-    for (int a = 0; a < 3; ++a) { _mm256_store_ps(o[a], p.o[a]); _mm256_store_ps(d[a], p.d[a]); }
     const __m256 dd = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(p.d[0], p.d[0]), _mm256_mul_ps(p.d[1], p.d[1])),
                                     _mm256_mul_ps(p.d[2], p.d[2]));
     const __m256 sign = _mm256_set1_ps(-0.0f), limit = _mm256_set1_ps(spread);
     int n = 0;
     for (uint32_t left = lanes; uint32_t(__builtin_popcount(left)) >= uint32_t(kPacketMinRays);) {
         const int k = lowest_bit(left);
+        const __m256 dk = _mm256_set1_ps(dot(r[k].d, r[k].d));
         __m256 dot = _mm256_setzero_ps(), near = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
         for (int a = 0; a < 3; ++a) {
-            dot = _mm256_add_ps(dot, _mm256_mul_ps(p.d[a], _mm256_set1_ps(d[a][k])));
-            const __m256 gap = _mm256_andnot_ps(sign, _mm256_sub_ps(p.o[a], _mm256_set1_ps(o[a][k])));
+            dot = _mm256_add_ps(dot, _mm256_mul_ps(p.d[a], _mm256_set1_ps(r[k].d[a])));
+            const __m256 gap = _mm256_andnot_ps(sign, _mm256_sub_ps(p.o[a], _mm256_set1_ps(r[k].o[a])));
             near = _mm256_and_ps(near, _mm256_cmp_ps(gap, limit, _CMP_LE_OQ));
         }
-        const __m256 dk = _mm256_set1_ps(d[0][k] * d[0][k] + d[1][k] * d[1][k] + d[2][k] * d[2][k]);
         const __m256 cone = _mm256_and_ps(
             _mm256_cmp_ps(dot, _mm256_setzero_ps(), _CMP_GT_OQ),
             _mm256_cmp_ps(_mm256_mul_ps(dot, dot), _mm256_mul_ps(_mm256_set1_ps(kConeCos2), _mm256_mul_ps(dd, dk)), _CMP_GE_OQ));
@@ -372,7 +371,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         // The lanes traced as packets: each coherent group (coherent_packets), then the rest
         // below; the others one by one.
         uint32_t groups[8];
-        int group_count = coherent_packets(p, lanes, spread, groups);
+        int group_count = coherent_packets(p, r, lanes, spread, groups);
         // The interval test pays on trees that outgrow the caches (the bunny's); on cached ones
         // (Suzanne's, the icosahedron's) the packet traversal measured faster (packet_benchmark).
         const int interval_groups = interval && w.prefetch ? group_count : 0;
@@ -391,8 +390,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         auto trace_far = [&] {
             for (uint32_t m = far; m; m &= m - 1) {
                 const int k = lowest_bit(m);
-                const Hit h = robust_wide8_walk<AnyHit>(w, r[k]);
-                t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim;
+                group_hits.set(k, robust_wide8_walk<AnyHit>(w, r[k]));
             }
         };
         trace_groups<AnyHit, Isect>(w, r, groups, group_count, interval_groups, p);
@@ -416,7 +414,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                 h.t = r[k].tmax;
                 ProductionMode c;
                 traverse_wide8<AnyHit, Isect>(w, r[k], rd[k], h, c);
-                t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim; slot[k] = h.slot;
+                group_hits.set(k, h);
             }
         }
         if constexpr (kFast) {  // the fast hits' t, refined (triangle.h: refined_t)

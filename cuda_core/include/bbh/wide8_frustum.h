@@ -55,13 +55,12 @@ inline bool make_frustum_ray(const Packet8& p, uint32_t lanes, __m256 fused, Fru
     if ((uint32_t(_mm256_movemask_ps(fused)) & lanes) != lanes) return false;
     const __m256 use = lane_mask(lanes);
     const __m256 inf = _mm256_set1_ps(kInf), ninf = _mm256_set1_ps(-kInf);
-    auto hmax = [](__m256 x) { return -hmin(_mm256_xor_ps(x, _mm256_set1_ps(-0.0f))); };
     for (int a = 0; a < 3; ++a) {
         const uint32_t neg = uint32_t(_mm256_movemask_ps(p.inv[a])) & lanes;
         if (neg != 0 && neg != lanes) return false;
         const bool down = neg != 0;  // the rays head towards -axis: near plane hi
-        f.near_off[a] = a * kWide8Width + (down ? 3 * kWide8Width : 0);
-        f.far_off[a] = a * kWide8Width + (down ? 0 : 3 * kWide8Width);
+        f.near_off[a] = near_plane_offset(a, down);
+        f.far_off[a] = far_plane_offset(a, down);
         const float o_lo = hmin(_mm256_blendv_ps(inf, p.o[a], use)), o_hi = hmax(_mm256_blendv_ps(ninf, p.o[a], use));
         const float i_lo = hmin(_mm256_blendv_ps(inf, p.inv[a], use)), i_hi = hmax(_mm256_blendv_ps(ninf, p.inv[a], use));
         const float big_inv = max_f(fabsf(i_lo), fabsf(i_hi));
@@ -134,9 +133,7 @@ inline void traverse_wide8_frustum(const Wide8View& w, const Ray* rays, uint32_t
                                    const __m256 o_inv[3], Packet8& p) {
     if (w.node_count == 0 || lanes == 0) return;
     const __m256 ninf = _mm256_set1_ps(-kInf);
-    auto largest_best = [&](uint32_t live) {
-        return -hmin(_mm256_xor_ps(_mm256_blendv_ps(ninf, p.t, lane_mask(live)), _mm256_set1_ps(-0.0f)));
-    };
+    auto largest_best = [&](uint32_t live) { return hmax(_mm256_blendv_ps(ninf, p.t, lane_mask(live))); };
     uint32_t done = 0;
     FrustumEntry stack[kWide8Stack + kWide8Width];
     int sp = 0;
@@ -183,7 +180,7 @@ inline void traverse_wide8_frustum(const Wide8View& w, const Ray* rays, uint32_t
                         Hit best = h.hit(k);
                         ProductionMode c;
                         const bool any = test_wide8_leaf<AnyHit, FastIntersector>(w, first, tris, rays[k], FastIntersector::RayData{}, best, c);
-                        h.t[k] = best.t; h.u[k] = best.u; h.v[k] = best.v; h.prim[k] = best.prim; h.slot[k] = best.slot;
+                        h.set(k, best);
                         if (AnyHit && any) done |= 1u << k;
                     }
                     h.load(p);

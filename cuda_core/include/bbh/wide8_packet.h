@@ -55,6 +55,7 @@ struct HitLanes {
         p.slot = _mm256_load_si256(reinterpret_cast<const __m256i*>(slot));
     }
     BBH_INLINED Hit hit(int k) const { return Hit{t[k], u[k], v[k], prim[k], slot[k]}; }
+    BBH_INLINED void set(int k, const Hit& h) { t[k] = h.t; u[k] = h.u; v[k] = h.v; prim[k] = h.prim; slot[k] = h.slot; }
     // Rays first..first+7 of out as HitBatch::write writes them: lanes in `found` their hit
     // (t times t_back: back in the caller's units), the others a miss.
     BBH_INLINED void write(const HitBatch& out, int64_t first, uint32_t found, const float* t_back) const {
@@ -83,6 +84,7 @@ inline float hmin(__m256 x) {
     m = _mm_min_ss(m, _mm_shuffle_ps(m, m, 1));
     return _mm_cvtss_f32(m);
 }
+inline float hmax(__m256 x) { return -hmin(_mm256_xor_ps(x, _mm256_set1_ps(-0.0f))); }
 
 // nearer_by_prim on each lane: t below the lane's best, or equal to it with a lower triangle index.
 inline __m256 nearer_by_prim_lanes(__m256 t, __m256i prim, const Packet8& p) {
@@ -347,8 +349,7 @@ inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t chil
     walk.child = child;
     walk.tris = tris;
     while (walk.step(w)) {}
-    h.t[k] = walk.best.t; h.u[k] = walk.best.u; h.v[k] = walk.best.v; h.prim[k] = walk.best.prim;
-    h.slot[k] = walk.best.slot;
+    h.set(k, walk.best);
     h.load(p);
 }
 

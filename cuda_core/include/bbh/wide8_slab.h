@@ -42,12 +42,17 @@ BBH_HD bool fused_origin(Vec3 o, float fused_limit) {
     return max_f(max_f(fabsf(o.x), fabsf(o.y)), fabsf(o.z)) <= fused_limit;
 }
 
+// Float offsets into a Node8 of axis a's near and far planes (lo at a * 8, hi 24 floats on) for
+// a ray heading towards -axis (down) or +axis.
+BBH_HD int near_plane_offset(int a, bool down) { return a * kWide8Width + (down ? 3 * kWide8Width : 0); }
+BBH_HD int far_plane_offset(int a, bool down) { return a * kWide8Width + (down ? 0 : 3 * kWide8Width); }
+
 BBH_HD Box8Ray make_box8_ray(const Ray& r, float fused_limit) {
     Box8Ray b;
     for (int a = 0; a < 3; ++a) {
         const bool neg = r.inv[a] < 0.0f;
-        b.near_off[a] = a * kWide8Width + (neg ? 3 * kWide8Width : 0);
-        b.far_off[a] = a * kWide8Width + (neg ? 0 : 3 * kWide8Width);
+        b.near_off[a] = near_plane_offset(a, neg);
+        b.far_off[a] = far_plane_offset(a, neg);
         b.o[a] = r.o[a];
         b.inv[a] = r.inv[a];
         b.o_inv[a] = r.o[a] * r.inv[a];
