@@ -371,7 +371,8 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         // The lanes traced as packets: each coherent group (coherent_packets), then the rest
         // below; the others one by one.
         uint32_t groups[8];
-        int group_count = coherent_packets(p, r, lanes, spread, groups);
+        // (On a tree of a few nodes every ray visits them all: the lanes go as one packet below.)
+        int group_count = small_tree ? 0 : coherent_packets(p, r, lanes, spread, groups);
         // The interval test pays on trees that outgrow the caches (the bunny's); on cached ones
         // (Suzanne's, the icosahedron's) the packet traversal measured faster (packet_benchmark).
         const int interval_groups = interval && w.prefetch ? group_count : 0;
