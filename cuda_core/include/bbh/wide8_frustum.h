@@ -187,12 +187,12 @@ inline void traverse_wide8_frustum(const Wide8View& w, const Ray* rays, uint32_t
                 } else {
                     const __m256 act = lane_mask(in);
                     const TriBlock* b = w.blocks + first;
-                    for (uint32_t i = 0; i < tris; ++i)
+                    for (uint32_t i = 0; i < tris; ++i) {
                         intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth),
                                                   int32_t(uint32_t(first) * kWideWidth + i), p, act);
-                    if constexpr (AnyHit)
-                        done |= in & uint32_t(_mm256_movemask_ps(
-                                         _mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, _mm256_set1_epi32(-1)))));
+                        if (AnyHit && (hit_lanes(p) & in) == in) break;  // the leaf's other triangles can't matter
+                    }
+                    if constexpr (AnyHit) done |= in & hit_lanes(p);
                 }
                 if (AnyHit && done == lanes) return;
             }

@@ -338,6 +338,11 @@ BBH_INLINED __m256 fused_lanes(const Packet8& p, float fused_origin_limit, __m25
     return fused;
 }
 
+// The lanes of p that hold a hit.
+BBH_INLINED uint32_t hit_lanes(const Packet8& p) {
+    return uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(_mm256_cmpgt_epi32(p.prim, _mm256_set1_epi32(-1)))));
+}
+
 // One ray's walk from (child, tris) to the end of that subtree, seeded with lane k's best hit.
 template <bool AnyHit, class Isect>
 inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t child, uint32_t tris, Packet8& p) {
@@ -379,6 +384,10 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
     for (;;) {
         if (uint32_t(__builtin_popcount(active)) < uint32_t(kPacketMinRays)) {
             for (uint32_t m = active; m; m &= m - 1) finish_lane<AnyHit, Isect>(w, rays, lowest_bit(m), child, tris, p);
+            if constexpr (AnyHit) {  // a lane whose walk found a hit is done (its other entries can't matter)
+                done |= active & hit_lanes(p);
+                if (done == lanes) return;
+            }
         } else if (tris == 0) {
             const Node8& n = w.nodes[child];
             const __m256 act = lane_mask(active);
@@ -457,13 +466,14 @@ inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t 
                         intersect_packet_triangle_robust(b[i / kWideWidth], int(i % kWideWidth), p, act, limit, wp, rays);
                 }
             } else {
-                for (uint32_t i = 0; i < tris; ++i)
+                for (uint32_t i = 0; i < tris; ++i) {
                     intersect_packet_triangle(b[i / kWideWidth], int(i % kWideWidth), int32_t(uint32_t(child) * kWideWidth + i),
                                               p, act);
+                    if (AnyHit && (hit_lanes(p) & active) == active) break;  // the leaf's other triangles can't matter
+                }
             }
             if constexpr (AnyHit) {
-                done |= active & uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
-                                     _mm256_cmpgt_epi32(p.prim, _mm256_set1_epi32(-1)))));
+                done |= active & hit_lanes(p);
                 if (done == lanes) return;
             }
         }
