@@ -13,7 +13,8 @@ and any hit, three tracers interleaved in one process:
 
 "bbh shape" minus "core" is the plugin route's overhead (Embree's user-geometry layer, Mitsuba's
 callback, the shape's marshalling); "core" over "mesh" is the traversal's own gap. Times are wall
-nanoseconds per ray on all threads, medians of interleaved repeats."""
+nanoseconds per ray on all threads, medians of interleaved repeats, each timed call right after an
+untimed one of the same tracer."""
 from __future__ import annotations
 
 import argparse
@@ -74,6 +75,11 @@ def run(rays: int = 1_000_000, repeats: int = 5, meshes=MESHES, progress=None) -
                 times = {k: [] for k in TRACERS}
                 for _ in range(repeats):
                     for k in TRACERS:
+                        # Each timed call right after an untimed one of the same tracer: the
+                        # tracers' thread pools differ (Dr.Jit's for Mitsuba, the core's own), and
+                        # a pool that another tracer's call left spinning, or one that went to
+                        # sleep, slowed the next call by up to 2x in short sets.
+                        calls[k]()
                         start = time.perf_counter()
                         calls[k]()
                         times[k].append(time.perf_counter() - start)

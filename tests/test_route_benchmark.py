@@ -20,6 +20,7 @@ def test_rows_time_every_tracer_on_every_set(capsys):
     assert len(json.loads(capsys.readouterr().out)) == 6
 
 
-def test_unknown_mesh_is_refused():
+@pytest.mark.parametrize("args", [["--meshes", "teapot"], ["--rays", "0"], ["--repeats", "0"]])
+def test_bad_arguments_are_refused(args):
     with pytest.raises(SystemExit):
-        route_benchmark.main(["--meshes", "teapot"])
+        route_benchmark.main(args)
