@@ -31,33 +31,27 @@ from .packet_benchmark import MESHES, ray_sets
 TRACERS = ("mesh", "bbh_shape", "core")
 
 
-def _scenes(mi, v, f):
-    from .peers.mitsuba_native import mesh_from_arrays
-
-    mesh = mi.load_dict({"type": "scene", "m": mesh_from_arrays(mi, v, f)})
-    shape = mi.load_dict({"type": "scene", "m": {"type": "bbh", "mesh": mesh_from_arrays(mi, v, f)}})
-    return mesh, shape
-
-
 def run(rays: int = 1_000_000, repeats: int = 5, meshes=MESHES, progress=None) -> list[dict]:
     import bbh.mitsuba  # noqa: F401  (the plugin)
     import drjit as dr
-    import mitsuba as mi
 
-    mi.set_variant("llvm_ad_rgb")
+    from .peers.mitsuba_native import MitsubaNativePeer, mesh_from_arrays
+
     rows = []
     for name in meshes:
         v, f = bbh.named_mesh(name)
         core = bbh.BBH(v, f, builder="sah")
-        scenes = dict(zip(("mesh", "bbh_shape"), _scenes(mi, v, f)))
+        peer = MitsubaNativePeer(v, f)  # llvm_ad_rgb: the mesh in a scene of its own
+        mi = peer.mi
+        scenes = {"mesh": peer.scene,
+                  "bbh_shape": mi.load_dict({"type": "scene", "m": {"type": "bbh", "mesh": mesh_from_arrays(mi, v, f)}})}
         for label, (o, d, tmax) in ray_sets(v, f, core, rays).items():
             if label == "camera":  # the pixel samples are the coherent set Mitsuba's renders trace
                 continue
-            ray = mi.Ray3f(mi.Point3f(np.ascontiguousarray(o.T)), mi.Vector3f(np.ascontiguousarray(d.T)))
+            ray = peer.rays(o, d)
             if tmax is not None:
                 ray.maxt = mi.Float(np.asarray(tmax, np.float32))
-            dr.eval(ray)
-            dr.sync_thread()
+                dr.eval(ray.maxt)
             for any_hit in (False, True):
                 def scene_trace(scene):
                     if any_hit:

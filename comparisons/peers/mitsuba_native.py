@@ -40,6 +40,11 @@ class MitsubaNativePeer:
         self._scene = mi.load_dict(scene_dict)
         self.build_seconds = time.perf_counter() - start
 
+    @property
+    def scene(self):
+        """The Mitsuba scene holding the mesh."""
+        return self._scene
+
     def rays(self, origins, directions):
         """Dr.Jit rays from (N,3) arrays, evaluated (kept apart so timing covers tracing only)."""
         import drjit as dr

@@ -41,11 +41,21 @@ def camera_rays(vertices, width: int = 1000, height: int = 1000) -> tuple[np.nda
     size away (the field of view spans the mesh): the coherent counterpart of article_rays."""
     width = check_int_range(width, "width", 1, 2**20)
     height = check_int_range(height, "height", 1, 2**20)
+    x, y = np.meshgrid((np.arange(width) + 0.5) / width - 0.5, (np.arange(height) + 0.5) / height - 0.5)
+    return _pinhole_rays(vertices, x.ravel(), y.ravel())
+
+
+def _box_center_extent(vertices) -> tuple[np.ndarray, float]:
+    """The mesh's bounding-box centre and its largest side, in float64."""
     v = np.asarray(vertices, np.float64)
     lo, hi = v.min(axis=0), v.max(axis=0)
-    center, extent = 0.5 * (lo + hi), float((hi - lo).max())
-    x, y = np.meshgrid((np.arange(width) + 0.5) / width - 0.5, (np.arange(height) + 0.5) / height - 0.5)
-    d = np.stack([x.ravel(), -y.ravel(), np.full(x.size, -1.5)], axis=1)
+    return 0.5 * (lo + hi), float((hi - lo).max())
+
+
+def _pinhole_rays(vertices, x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rays of camera_rays' pinhole through film points (x, y) in [-0.5, 0.5] (y down)."""
+    center, extent = _box_center_extent(vertices)
+    d = np.stack([x, -y, np.full(x.size, -1.5)], axis=1)
     d /= np.linalg.norm(d, axis=1, keepdims=True)
     o = np.broadcast_to(center + np.array([0.0, 0.0, 2.0 * extent]), d.shape)
     return np.ascontiguousarray(o, np.float32), d.astype(np.float32)
@@ -58,26 +68,18 @@ def pixel_sample_rays(vertices, width: int = 256, height: int = 256, spp: int = 
     width = check_int_range(width, "width", 1, 2**20)
     height = check_int_range(height, "height", 1, 2**20)
     spp = check_int_range(spp, "spp", 1, 2**20)
-    v = np.asarray(vertices, np.float64)
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    center, extent = 0.5 * (lo + hi), float((hi - lo).max())
     rng = np.random.default_rng(seed)
     px = np.repeat(np.arange(width * height), spp)
     x = ((px % width) + rng.random(px.size)) / width - 0.5
     y = ((px // width) + rng.random(px.size)) / height - 0.5
-    d = np.stack([x, -y, np.full(x.size, -1.5)], axis=1)
-    d /= np.linalg.norm(d, axis=1, keepdims=True)
-    o = np.broadcast_to(center + np.array([0.0, 0.0, 2.0 * extent]), d.shape)
-    return np.ascontiguousarray(o, np.float32), d.astype(np.float32)
+    return _pinhole_rays(vertices, x, y)
 
 
 def two_light_shadow_rays(vertices, points, seed: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Shadow rays from points (N,3) toward one of two point lights above the mesh, picked per
     ray as Mitsuba's `direct` picks a light per sample: (origins, unit directions, tmax just
     short of the light)."""
-    v = np.asarray(vertices, np.float64)
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    c, e = 0.5 * (lo + hi), float((hi - lo).max())
+    c, e = _box_center_extent(vertices)
     lights = np.array([c + [e, 2 * e, e], c + [-e, 2 * e, 0.5 * e]])
     p = np.asarray(points, np.float64)
     to = lights[np.random.default_rng(seed).integers(0, 2, len(p))] - p
