@@ -15,6 +15,7 @@
 #include <mitsuba/render/shape.h>
 
 #include <algorithm>
+#include <atomic>
 #include <memory>
 #include <stdexcept>
 #include <unordered_map>
@@ -354,12 +355,17 @@ public:
 protected:
     // Its own BBH, built on first use (a group's member is traced by the group's).
     const bbh::MeshAccel &accel() const override {
+        // Every Embree callback asks: once built, one atomic load (std::call_once costs a
+        // thread-local lookup and a pthread_once per call, measurable on short packets).
+        if (const bbh::MeshAccel *built = m_accel_built.load(std::memory_order_acquire))
+            return *built;
         std::call_once(m_accel_once, [this] {
             const HostMesh host = host_mesh();
             try {
                 Base::check_triangle_count(host.face_count());
                 m_accel = std::make_unique<bbh::MeshAccel>(host.vertices.data(), host.vertex_count(), host.faces.data(),
                                                            host.face_count(), m_params);
+                m_accel_built.store(m_accel.get(), std::memory_order_release);
             } catch (const std::invalid_argument &e) {
                 Throw("bbh shape \"%s\": %s", m_mesh->id(), e.what());
             }
@@ -591,6 +597,7 @@ private:
     bbh::MeshAccelParams m_params;
     mutable std::unique_ptr<bbh::MeshAccel> m_accel;
     mutable std::once_flag m_accel_once;
+    mutable std::atomic<const bbh::MeshAccel *> m_accel_built{nullptr};  // m_accel once built
     Group *m_group = nullptr;
     bbh::MeshAccelUpdate m_last_update;
     std::unordered_map<std::string, AttributeSize> m_attribute_sizes;  // the mesh's attributes

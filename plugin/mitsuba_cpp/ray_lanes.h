@@ -17,6 +17,7 @@ template <typename FloatP> struct RayLanes {
     static constexpr int kLanes = bbh::RayPacket::kMaxLanes;
     static constexpr bool Jit = dr::is_jit_v<FloatP>;
     static constexpr size_t Fixed = Jit ? 1 : (dr::is_array_v<FloatP> ? dr::size_v<FloatP> : 1);
+    static_assert(Fixed <= size_t(kLanes), "an Embree packet wider than the core's RayPacket");
     enum Column { OX, OY, OZ, DX, DY, DZ, TMAX, T, PRIM, TAG, ACTIVE, kColumns };
     size_t size = 0;
     float fixed[kColumns][Fixed];
@@ -37,7 +38,11 @@ template <typename FloatP> struct RayLanes {
         copy(OX, ray.o.x()); copy(OY, ray.o.y()); copy(OZ, ray.o.z());
         copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
         copy(TMAX, ray.maxt);
-        copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
+        if constexpr (Jit) {
+            copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
+        } else {  // an Embree packet (at most kLanes): its mask straight into the core's bytes
+            for (size_t i = 0; i < Fixed; ++i) active_lane[i] = mask_lane(mask, i) ? 1 : 0;
+        }
         // T, PRIM and TAG need no initial values: every lane is written (misses included).
     }
 
@@ -59,9 +64,15 @@ template <typename FloatP> struct RayLanes {
         p.ox = col[OX] + begin; p.oy = col[OY] + begin; p.oz = col[OZ] + begin;
         p.dx = col[DX] + begin; p.dy = col[DY] + begin; p.dz = col[DZ] + begin;
         p.tmax = col[TMAX] + begin;
-        for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f ? 1 : 0;
+        if constexpr (Jit)
+            for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f ? 1 : 0;
         p.active = active_lane;
         return p;
+    }
+
+    template <typename M> static bool mask_lane(const M &mask, size_t i) {
+        if constexpr (dr::is_array_v<M>) return mask.entry(i);
+        else return mask;
     }
 
     // Hits as prim_uv carries them back to Mitsuba: the triangle (-1 on a miss), and a tag of

@@ -177,7 +177,7 @@ inline uint32_t far_origin_lanes(const FastModeLimits& lim, const Packet8& p) {
 constexpr float kConeCos2 = 0.99f;
 
 // r: the lanes' Rays, as p holds them.
-inline int coherent_packets(const Packet8& p, const Ray* r, uint32_t lanes, float spread, uint32_t groups[8]) {
+inline int coherent_packets(const Packet8& p, const PacketRays& r, uint32_t lanes, float spread, uint32_t groups[8]) {
     if (uint32_t(__builtin_popcount(lanes)) < uint32_t(kPacketMinRays)) return 0;
     const __m256 dd = _mm256_add_ps(_mm256_add_ps(_mm256_mul_ps(p.d[0], p.d[0]), _mm256_mul_ps(p.d[1], p.d[1])),
                                     _mm256_mul_ps(p.d[2], p.d[2]));
@@ -185,11 +185,12 @@ inline int coherent_packets(const Packet8& p, const Ray* r, uint32_t lanes, floa
     int n = 0;
     for (uint32_t left = lanes; uint32_t(__builtin_popcount(left)) >= uint32_t(kPacketMinRays);) {
         const int k = lowest_bit(left);
-        const __m256 dk = _mm256_set1_ps(dot(r[k].d, r[k].d));
+        const Ray rk = r[k];
+        const __m256 dk = _mm256_set1_ps(dot(rk.d, rk.d));
         __m256 dot = _mm256_setzero_ps(), near = _mm256_castsi256_ps(_mm256_set1_epi32(-1));
         for (int a = 0; a < 3; ++a) {
-            dot = _mm256_add_ps(dot, _mm256_mul_ps(p.d[a], _mm256_set1_ps(r[k].d[a])));
-            const __m256 gap = _mm256_andnot_ps(sign, _mm256_sub_ps(p.o[a], _mm256_set1_ps(r[k].o[a])));
+            dot = _mm256_add_ps(dot, _mm256_mul_ps(p.d[a], _mm256_set1_ps(rk.d[a])));
+            const __m256 gap = _mm256_andnot_ps(sign, _mm256_sub_ps(p.o[a], _mm256_set1_ps(rk.o[a])));
             near = _mm256_and_ps(near, _mm256_cmp_ps(gap, limit, _CMP_LE_OQ));
         }
         const __m256 cone = _mm256_and_ps(
@@ -283,7 +284,7 @@ __attribute__((noinline)) void refined_t_lanes(const TriBlock* blocks, uint32_t 
 // `interval` of them (coherent_packets' groups) through the interval test (wide8_frustum.h)
 // where it applies; the others through the packet traversal (wide8_packet.h).
 template <bool AnyHit, class Isect>
-BBH_INLINED void trace_groups(const Wide8View& w, const Ray* r, const uint32_t* groups, int count, int interval,
+BBH_INLINED void trace_groups(const Wide8View& w, const PacketRays& r, const uint32_t* groups, int count, int interval,
                               Packet8& p) {
     int g = 0;
     if constexpr (!Isect::is_robust) {
@@ -357,17 +358,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         const uint32_t far = kFast ? traced & far_origin_lanes(bvh.fast_limits, p) : 0u;
         const uint32_t lanes = traced & ~far;  // the lanes the fast (or robust) walks below trace
         // The one-ray walks (incoherent groups, and the packet's own fallback) read Rays.
-        alignas(32) float o[3][kPacketLanes], d[3][kPacketLanes], inv[3][kPacketLanes], tmin[kPacketLanes],
-            tmax[kPacketLanes];
-        for (int a = 0; a < 3; ++a) {
-            _mm256_store_ps(o[a], p.o[a]); _mm256_store_ps(d[a], p.d[a]); _mm256_store_ps(inv[a], p.inv[a]);
-        }
-        _mm256_store_ps(tmin, p.tmin);
-        _mm256_store_ps(tmax, p.t);
-        Ray r[kPacketLanes];
-        for (int k = 0; k < kPacketLanes; ++k)
-            r[k] = Ray{{o[0][k], o[1][k], o[2][k]}, {d[0][k], d[1][k], d[2][k]}, {inv[0][k], inv[1][k], inv[2][k]},
-                       tmin[k], tmax[k]};
+        const PacketRays r(p);
         // The lanes traced as packets: each coherent group (coherent_packets), then the rest
         // below; the others one by one.
         uint32_t groups[8];
@@ -422,7 +413,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
             const uint32_t found = lanes & ~walked & ~uint32_t(_mm256_movemask_ps(_mm256_castsi256_ps(
                                                 _mm256_load_si256(reinterpret_cast<const __m256i*>(prim)))));
             if (refine_t)
-                refined_t_lanes(w.blocks, bvh.wide8_block_count, slot, p.o, p.d, p.tmin, _mm256_load_ps(tmax), found, t);
+                refined_t_lanes(w.blocks, bvh.wide8_block_count, slot, p.o, p.d, p.tmin, _mm256_load_ps(r.tmax), found, t);
             if (far) trace_far();
         }
         if (count == kPacketLanes) {
@@ -444,7 +435,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         }
         if (walked) walks.run(w, out, totals, false);
     }
-    walks.run(w, out, totals, true);
+    if (interleave) walks.run(w, out, totals, true);
 }
 
 }  // namespace bbh

@@ -129,7 +129,7 @@ struct FrustumEntry {
 // o_inv: o * inv per lane (the fused planes). AnyHit: a ray is done at its first hit, as in
 // the packet traversal.
 template <bool AnyHit>
-inline void traverse_wide8_frustum(const Wide8View& w, const Ray* rays, uint32_t lanes, const FrustumRay& f,
+inline void traverse_wide8_frustum(const Wide8View& w, const PacketRays& rays, uint32_t lanes, const FrustumRay& f,
                                    const __m256 o_inv[3], Packet8& p) {
     if (w.node_count == 0 || lanes == 0) return;
     const __m256 ninf = _mm256_set1_ps(-kInf);

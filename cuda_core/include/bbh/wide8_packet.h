@@ -31,6 +31,28 @@ struct Packet8 {
     __m256i slot;    // Hit::slot of the best hit (fast mode)
 };
 
+// A packet's rays lane by lane, as the one-ray code reads them (finish_lane, a frustum leaf's
+// per-ray tests, robust mode's double fallback, the batch loop's one-ray walks): the packet's
+// lanes stored once, and a lane's Ray built only where one is asked for. Coherent packets
+// rarely ask, and building all eight Rays up front was a fixed cost of every group (the
+// plugin's short packets: the icosahedron's, a pixel's camera rays).
+struct PacketRays {
+    alignas(32) float o[3][kPacketLanes], d[3][kPacketLanes], inv[3][kPacketLanes];
+    alignas(32) float tmin[kPacketLanes], tmax[kPacketLanes];
+
+    BBH_INLINED explicit PacketRays(const Packet8& p) {
+        for (int a = 0; a < 3; ++a) {
+            _mm256_store_ps(o[a], p.o[a]); _mm256_store_ps(d[a], p.d[a]); _mm256_store_ps(inv[a], p.inv[a]);
+        }
+        _mm256_store_ps(tmin, p.tmin);
+        _mm256_store_ps(tmax, p.t);
+    }
+    BBH_INLINED Ray operator[](int k) const {
+        return Ray{{o[0][k], o[1][k], o[2][k]}, {d[0][k], d[1][k], d[2][k]}, {inv[0][k], inv[1][k], inv[2][k]},
+                   tmin[k], tmax[k]};
+    }
+};
+
 // The lanes whose bit is set, as a mask.
 inline __m256 lane_mask(uint32_t bits) {
     const __m256i bit = _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128);
@@ -162,7 +184,7 @@ inline WatertightPacket make_watertight_packet(const Packet8& p) {
 }
 
 // The packet's watertight constants as each lane's WatertightRay: bitwise make_watertight_ray's.
-inline void watertight_rays(const WatertightPacket& wp, const Ray* r, WatertightRay<float>* out) {
+inline void watertight_rays(const WatertightPacket& wp, const PacketRays& r, WatertightRay<float>* out) {
     // a permuted axis from its masks (is[0]: axis 0, is[1]: axis 1, neither: axis 2)
     auto axis = [](const __m256 is[2]) {
         const __m256i m0 = _mm256_castps_si256(is[0]), m1 = _mm256_castps_si256(is[1]);
@@ -175,12 +197,13 @@ inline void watertight_rays(const WatertightPacket& wp, const Ray* r, Watertight
     _mm256_store_si256(reinterpret_cast<__m256i*>(kz), axis(wp.kz_is));
     _mm256_store_ps(sx, wp.sx); _mm256_store_ps(sy, wp.sy); _mm256_store_ps(sz, wp.sz);
     for (int k = 0; k < kPacketLanes; ++k)
-        out[k] = WatertightRay<float>{kx[k], ky[k], kz[k], sx[k], sy[k], sz[k], r[k].o, r[k].d, r[k].tmin};
+        out[k] = WatertightRay<float>{kx[k], ky[k], kz[k], sx[k], sy[k], sz[k], {r.o[0][k], r.o[1][k], r.o[2][k]},
+                                      {r.d[0][k], r.d[1][k], r.d[2][k]}, r.tmin[k]};
 }
 
 BBH_INLINED void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
                                                                  Packet8& p, __m256 lanes, __m256 limit,
-                                                                 const Ray* rays);
+                                                                 const PacketRays& rays);
 
 // The range limit of a leaf's robust tests: each lane's tie_limit(best t) as the leaf is entered,
 // not as each triangle is tested. It is the same test: a nearer hit found in the leaf lowers the
@@ -200,7 +223,7 @@ inline __m256 robust_leaf_limit(const Packet8& p) {
 // nearer_by_prim), as there. Branch-free but for the rare undecided pairs, as the fast test.
 BBH_INLINED void intersect_packet_triangle_robust(const TriBlock& b, int k, Packet8& p,
                                                                           __m256 lanes, __m256 limit,
-                                                                          const WatertightPacket& wp, const Ray* rays) {
+                                                                          const WatertightPacket& wp, const PacketRays& rays) {
     __m256 A[3], B[3], C[3];  // vertex - origin, per axis
     for (int a = 0; a < 3; ++a) {
         A[a] = _mm256_sub_ps(_mm256_set1_ps(b.p[0][a][k]), p.o[a]);
@@ -219,7 +242,7 @@ BBH_INLINED void intersect_packet_triangle_robust(const TriBlock& b, int k, Pack
 // registers from watertight8 to here.
 BBH_INLINED void take_packet_hits_robust(const Watertight8& f, const TriBlock& b, int k,
                                                                  Packet8& p, __m256 lanes, __m256 limit,
-                                                                 const Ray* rays) {
+                                                                 const PacketRays& rays) {
     const __m256 todo = _mm256_andnot_ps(f.miss, lanes);  // not proven misses
     const __m256 inv_det = _mm256_div_ps(_mm256_set1_ps(1.0f), f.det);
     const __m256 t_hit = _mm256_mul_ps(f.tscaled, inv_det);
@@ -303,7 +326,7 @@ struct SharedGroupLanes {
 // there, in about half the operations.
 inline void intersect_packet_leaf_shared(const SharedLeafTable& table, int32_t leaf_id, const TriBlock* b,
                                          uint32_t tris, Packet8& p, __m256 lanes, __m256 limit,
-                                         const WatertightPacket& wp, const Ray* rays, SharedGroupLanes& g) {
+                                         const WatertightPacket& wp, const PacketRays& rays, SharedGroupLanes& g) {
     const SharedLeaf& leaf = table.leaves[leaf_id];
     if (g.group != int32_t(leaf.group)) g.prepare(table, int32_t(leaf.group), p, wp);
     const SharedTri* tri = table.tris + leaf.first_tri;
@@ -345,7 +368,7 @@ BBH_INLINED uint32_t hit_lanes(const Packet8& p) {
 
 // One ray's walk from (child, tris) to the end of that subtree, seeded with lane k's best hit.
 template <bool AnyHit, class Isect>
-inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t child, uint32_t tris, Packet8& p) {
+inline void finish_lane(const Wide8View& w, const PacketRays& rays, int k, int32_t child, uint32_t tris, Packet8& p) {
     HitLanes h;
     h.store(p);
     Wide8Walk<AnyHit, Isect, ProductionMode> walk;
@@ -362,7 +385,7 @@ inline void finish_lane(const Wide8View& w, const Ray* rays, int k, int32_t chil
 // AnyHit (shadow rays): a ray leaves the packet at its first leaf with a hit; which of its hits
 // it reports may then differ from the one-ray walk's, whether it hits does not.
 template <bool AnyHit, class Isect>
-inline void traverse_wide8_packet(const Wide8View& w, const Ray* rays, uint32_t lanes, Packet8& p) {
+inline void traverse_wide8_packet(const Wide8View& w, const PacketRays& rays, uint32_t lanes, Packet8& p) {
     if (w.node_count == 0 || lanes == 0) return;
     constexpr bool kRobust = Isect::is_robust;
     WatertightPacket wp;
