@@ -180,10 +180,9 @@ inline void traverse_wide8_frustum(const Wide8View& w, const PacketRays& rays, u
                         Hit best = h.hit(k);
                         ProductionMode c;
                         const bool any = test_wide8_leaf<AnyHit, FastIntersector>(w, first, tris, rays[k], FastIntersector::RayData{}, best, c);
-                        h.set(k, best);
+                        if (hit_changed(h.hit(k), best)) set_lane(p, k, best);
                         if (AnyHit && any) done |= 1u << k;
                     }
-                    h.load(p);
                 } else {
                     const __m256 act = lane_mask(in);
                     const TriBlock* b = w.blocks + first;

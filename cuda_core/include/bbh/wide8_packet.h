@@ -92,6 +92,25 @@ struct HitLanes {
     }
 };
 
+// Lane k of p becomes hit h, in registers. (Writing the lane into a HitLanes and loading the
+// vectors back would stall: a vector load of bytes just written by scalar stores waits for
+// them to retire instead of being forwarded, and the leaves' per-ray tests did that on every
+// visit: the frustum traversal's hottest line in a profile of bunny_direct.)
+BBH_INLINED void set_lane(Packet8& p, int k, const Hit& h) {
+    const __m256 m = lane_mask(1u << k);
+    p.t = _mm256_blendv_ps(p.t, _mm256_set1_ps(h.t), m);
+    p.u = _mm256_blendv_ps(p.u, _mm256_set1_ps(h.u), m);
+    p.v = _mm256_blendv_ps(p.v, _mm256_set1_ps(h.v), m);
+    p.prim = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.prim), _mm256_castsi256_ps(_mm256_set1_epi32(h.prim)), m));
+    p.slot = _mm256_castps_si256(_mm256_blendv_ps(_mm256_castsi256_ps(p.slot), _mm256_castsi256_ps(_mm256_set1_epi32(h.slot)), m));
+}
+
+// Whether a lane's walk or leaf test changed its best hit (a nearer one, or one as near with a
+// lower triangle index: nearer_by_prim).
+BBH_INLINED bool hit_changed(const Hit& before, const Hit& after) {
+    return after.prim != before.prim || after.t != before.t;
+}
+
 struct PacketEntry {
     __m256 tnear;  // entry distance per ray; NaN for rays that missed the box
     int32_t child;
@@ -372,13 +391,13 @@ inline void finish_lane(const Wide8View& w, const PacketRays& rays, int k, int32
     HitLanes h;
     h.store(p);
     Wide8Walk<AnyHit, Isect, ProductionMode> walk;
-    walk.start(w, rays[k], Isect::prepare(rays[k]));
+    const Ray ray = rays[k];
+    walk.start(w, ray, Isect::prepare(ray));
     walk.best = h.hit(k);
     walk.child = child;
     walk.tris = tris;
     while (walk.step(w)) {}
-    h.set(k, walk.best);
-    h.load(p);
+    if (hit_changed(h.hit(k), walk.best)) set_lane(p, k, walk.best);
 }
 
 // Closest hits of the rays in `lanes` (bits of rays[0..7]; each already in the tree's frame).
