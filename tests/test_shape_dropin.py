@@ -395,6 +395,43 @@ def test_bbh_render_groups_the_scenes_meshes_with_the_same_image():
     assert _mean_rel(images[True], images[False]) <= MEAN_REL_MAX
 
 
+def _instanced_scene(kind: str) -> dict:
+    """A shapegroup of a cube, a rectangle and an analytic sphere, instanced twice (as Mitsuba's
+    instancing render test has it); kind "group": the two meshes as bbh shapes of one group
+    inside the shapegroup."""
+    T = mi.ScalarTransform4f
+    meshes = {"cube": {"type": "cube", "to_world": T().translate([-0.8, 0, 0]).scale(0.4),
+                       "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.2, 0.5, 0.3]}}},
+              "rect": {"type": "rectangle", "to_world": T().translate([0.8, 0, 0]).rotate([1, 0, 0], 80),
+                       "bsdf": {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.9, 0.5, 0.9]}}}}
+    if kind == "group":
+        meshes = {k: {"type": "bbh", "id": k, "group_member": True, "bsdf": m.pop("bsdf"), "mesh": m}
+                  for k, m in meshes.items()}
+        meshes[GROUP_ID] = {"type": "bbh", **{f"_member_{k}": {"type": "ref", "id": k} for k in ("cube", "rect")}}
+    parts = {"type": "shapegroup", **meshes,
+             "sphere": {"type": "sphere", "radius": 0.3, "center": [0, 0, 0.8], "bsdf": {"type": "diffuse"}}}
+    return {"type": "scene", "integrator": {"type": "path", "max_depth": 3},
+            "sensor": {"type": "perspective", "to_world": T().look_at(origin=[0, -6, 1], target=[0, 0, 0], up=[0, 0, 1]),
+                       "film": {"type": "hdrfilm", "width": 24, "height": 24},
+                       "sampler": {"type": "independent", "sample_count": 8}},
+            "light": {"type": "point", "position": [-3, -5, 2], "intensity": {"type": "rgb", "value": 80}},
+            "parts": parts,
+            "i1": {"type": "instance", "shapegroup": {"type": "ref", "id": "parts"}},
+            "i2": {"type": "instance", "shapegroup": {"type": "ref", "id": "parts"},
+                   "to_world": T().translate([0.4, 0, -1.2]).rotate([0, 0, 1], 30)}}
+
+
+@pytest.mark.parametrize("variant", ["llvm_ad_rgb", "scalar_rgb"])
+def test_a_group_inside_a_shapegroup_renders_the_meshes_images(variant):
+    """A group of bbh shapes inside a shapegroup: the instanced hits make the members' surface
+    interactions (in llvm variants the group's call is the third nested one, which Dr.Jit's
+    symbolic calls once left empty: every instanced mesh came out black)."""
+    mi.set_variant(variant)
+    ours, theirs = (_render(mi.load_dict(_instanced_scene(k))) for k in ("group", "mesh"))
+    assert theirs.mean() > 0.01  # the meshes are lit and in view
+    assert _mean_rel(ours, theirs) <= MEAN_REL_MAX
+
+
 def test_stokes_renders_bbh_shapes_in_a_polarized_variant():
     mi.set_variant("llvm_ad_mono_polarized")
     integrator = {"type": "stokes", "nested": {"type": "path"}}

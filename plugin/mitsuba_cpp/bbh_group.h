@@ -18,8 +18,8 @@ NAMESPACE_BEGIN(mitsuba)
 template <typename Float, typename Spectrum>
 class BBHGroup final : public TracedShape<Float, Spectrum> {
 public:
-    MI_IMPORT_BASE(TracedShape, m_shape_type, mark_dirty, initialize, is_tagged, hit_triangle, m_hit_member,
-                   m_hit_local)
+    MI_IMPORT_BASE(TracedShape, m_shape_type, m_is_instance, mark_dirty, initialize, is_tagged, hit_triangle,
+                   m_hit_member, m_hit_local)
     MI_IMPORT_TYPES(ShapePtr)
     using typename Base::ScalarIndex;
     using typename Base::ScalarSize;
@@ -54,12 +54,15 @@ public:
     ScalarSize effective_primitive_count() const override { return 0; }  // the members count theirs
 
     // The member's interaction for the member's triangle (a second-level call, as Mitsuba's
-    // shape groups make one).
+    // shape groups make one). Inside a shapegroup (a group written into one; `bbh render` leaves
+    // a shapegroup's meshes ungrouped: on Mitsuba's instancing scene that measured 5-9 % faster
+    // than grouping them) the shapegroup makes the first call, so the group answers one level
+    // down.
     SurfaceInteraction3f compute_surface_interaction(const Ray3f &ray, const PreliminaryIntersection3f &pi,
                                                      uint32_t ray_flags, uint32_t recursion_depth,
                                                      Mask active) const override {
         MI_MASK_ARGUMENT(active);
-        if (recursion_depth > 0)
+        if (recursion_depth != (m_is_instance ? 1u : 0u))
             return dr::zeros<SurfaceInteraction3f>();
         Mask tagged = is_tagged(pi);
         // Our hits name the member in the tag; Mitsuba's form (a triangle of the group as a
@@ -71,14 +74,30 @@ public:
         PreliminaryIntersection3f member_pi = pi;
         member_pi.prim_uv = Point2f(Float(local), Base::kTriangleInUvTag);
         member_pi.prim_index = local;
+        const uint32_t member_depth = recursion_depth + 1;
         if constexpr (dr::is_jit_v<Float>) {
+            if (m_is_instance) {
+                // Under an instance this would be a third nested symbolic call (the scene's over
+                // instances, the shapegroup's, this one), and Dr.Jit 1.5.0 recorded none of its
+                // targets: every instanced hit came back empty. Each member is called directly
+                // instead, masked to its own hits.
+                SurfaceInteraction3f si = dr::zeros<SurfaceInteraction3f>();
+                for (uint32_t k = 0; k < m_members.size(); ++k) {
+                    Mask mine = active && dr::eq(member, k);
+                    member_pi.shape = m_members[k].get();
+                    si = dr::select(mine, m_members[k]->compute_surface_interaction(ray, member_pi, ray_flags,
+                                                                                      member_depth, mine),
+                                    si);
+                }
+                return si;
+            }
             member_pi.shape = dr::gather<ShapePtr>(m_members_dr, member, active);
-            return member_pi.shape->compute_surface_interaction(ray, member_pi, ray_flags, 1, active);
+            return member_pi.shape->compute_surface_interaction(ray, member_pi, ray_flags, member_depth, active);
         } else {
             if (!active)
                 return dr::zeros<SurfaceInteraction3f>();
             member_pi.shape = m_members[member];
-            return m_members[member]->compute_surface_interaction(ray, member_pi, ray_flags, 1, active);
+            return m_members[member]->compute_surface_interaction(ray, member_pi, ray_flags, member_depth, active);
         }
     }
 
