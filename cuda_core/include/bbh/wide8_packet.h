@@ -285,9 +285,8 @@ BBH_INLINED void take_packet_hits_robust(const Watertight8& f, const TriBlock& b
         if (!intersect_robust(RobustIntersector::prepare(rays[i]), q0, q1, q2, tie_limit(h.t[i]), ti, ui, vi) ||
             !nearer_by_prim(ti, b.prim[k], h.hit(i)))
             continue;
-        h.t[i] = ti; h.u[i] = ui; h.v[i] = vi; h.prim[i] = b.prim[k];
+        set_lane(p, i, Hit{ti, ui, vi, b.prim[k], h.slot[i]});
     }
-    h.load(p);
 }
 
 // A shared-leaf group's vertices and edges as seen by the packet's rays (bbh/shared_leaf.h),
