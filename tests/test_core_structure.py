@@ -15,13 +15,16 @@ def check_tree(bvh: bbh.BBH) -> dict:
     n = len(nt["right"])
     leaf = nt["count"] > 0
     covered = np.zeros(bvh.tri_count, int)
+    ref_leaf = []
     for i in range(n):
         if leaf[i]:
             assert nt["skip"][i] == i + 1
             ids = nt["prim_ids"][nt["first"][i]:nt["first"][i] + nt["count"][i]]
             covered[ids] += 1
+            ref_leaf.append(np.full(len(ids), i))
             tri = bvh.vertices[bvh.faces[ids]].reshape(-1, 3)
-            assert np.all(tri >= nt["lo"][i]) and np.all(tri <= nt["hi"][i])
+            if bvh.builder != "sbvh":
+                assert np.all(tri >= nt["lo"][i]) and np.all(tri <= nt["hi"][i])
         else:
             left, right = i + 1, nt["right"][i]
             assert nt["parent"][left] == i and nt["parent"][right] == i
@@ -30,8 +33,30 @@ def check_tree(bvh: bbh.BBH) -> dict:
             for c in (left, right):
                 assert np.all(nt["lo"][c] >= nt["lo"][i]) and np.all(nt["hi"][c] <= nt["hi"][i])
     assert nt["parent"][0] == -1 and nt["skip"][0] == n
-    np.testing.assert_array_equal(covered, 1)  # every triangle in exactly one leaf
+    if bvh.builder == "sbvh":
+        assert np.all(covered >= 1)  # every triangle in a leaf, some in several
+        check_parts_cover_triangles(bvh, nt, np.concatenate(ref_leaf))
+    else:
+        np.testing.assert_array_equal(covered, 1)  # every triangle in exactly one leaf
     return nt
+
+
+# Barycentric points on a triangle: its corners, points on its edges and inside.
+_BARY = np.array([(a, b, 1 - a - b) for a in np.linspace(0, 1, 7) for b in np.linspace(0, 1, 7) if a + b <= 1 + 1e-12])
+
+
+def check_parts_cover_triangles(bvh: bbh.BBH, nt: dict, ref_leaf: np.ndarray) -> None:
+    """Spatial splits give each leaf the box of its part of a triangle: every point of every
+    triangle lies in the box of one of the leaves that reference it."""
+    ref_tri = nt["prim_ids"][np.concatenate([np.arange(nt["first"][i], nt["first"][i] + nt["count"][i])
+                                             for i in np.flatnonzero(nt["count"] > 0)])]
+    corners = bvh.vertices[bvh.faces].astype(np.float64)  # (T, 3, 3)
+    points = np.einsum("kc,tcx->tkx", np.clip(_BARY, 0, 1), corners)  # (T, K, 3)
+    p = points[ref_tri]
+    inside = np.all((p >= nt["lo"][ref_leaf][:, None, :]) & (p <= nt["hi"][ref_leaf][:, None, :]), axis=2)
+    hit = np.zeros(points.shape[:2], bool)
+    np.logical_or.at(hit, ref_tri, inside)
+    assert hit.all(), f"{(~hit).sum()} points of {(~hit.all(1)).sum()} triangles outside their leaves"
 
 
 @pytest.mark.parametrize("builder", bbh.BUILDERS)

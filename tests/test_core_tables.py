@@ -38,7 +38,7 @@ def test_traversal_names_are_the_cores():
 
 
 def test_default_leaf_sizes_are_the_cores():
-    assert DEFAULT_LEAF_SIZE == _core.default_leaf_size == {"median": 1, "sah": 8}
+    assert DEFAULT_LEAF_SIZE == _core.default_leaf_size == {"median": 1, "sah": 8, "sbvh": 8}
     v, f = bbh.icosahedron()
     for builder, leaf in DEFAULT_LEAF_SIZE.items():
         assert bbh.BBH(v, f, builder=builder).leaf_size == leaf

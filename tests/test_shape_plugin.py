@@ -13,6 +13,7 @@ import bbh.mitsuba  # noqa: F401  (makes the plugin loadable)
 import mitsuba as mi
 
 from bbh.mitsuba.render import render_file
+from bbh.names import BUILDERS
 from bbh.mitsuba.scene_load import load_scene_edited
 from bbh.mitsuba.shape_plugin import available
 
@@ -116,6 +117,13 @@ def test_every_traversal_and_robust_mode_match(traversal):
     for robust in (False, True):
         err = _same_render({"s": SUZ}, {"s": _wrapped(SUZ, traversal=traversal, robust=robust)}, {"type": "path"})
         assert err <= MEAN_REL_MAX, (traversal, robust, err)
+
+
+@pytest.mark.parametrize("builder", BUILDERS)
+def test_every_builder_matches(builder):
+    mi.set_variant("llvm_ad_rgb")
+    err = _same_render({"s": SUZ}, {"s": _wrapped(SUZ, builder=builder)}, {"type": "path"})
+    assert err <= MEAN_REL_MAX, (builder, err)
 
 
 def test_medium_boundary_volpath(variant):

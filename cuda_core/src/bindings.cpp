@@ -57,7 +57,7 @@ struct Tree : bbh::TreeLayouts {
     // New positions for the faces the tree was built over (checked in Python): every layout
     // built so far is refitted. Returns its seconds.
     double refit(Mat3f vertices, Mat3i faces) {
-        if (faces.shape(0) != tree.prim_ids.size()) throw nb::value_error("refit needs the faces the tree was built for");
+        if (faces.shape(0) != tree.face_count) throw nb::value_error("refit needs the faces the tree was built for");
         const auto start = std::chrono::steady_clock::now();
         {
             nb::gil_scoped_release release;
@@ -242,7 +242,8 @@ NB_MODULE(_core, m) {
         .def_prop_ro("node_count", [](const Tree& t) { return t.tree.nodes.size(); })
         .def_prop_ro("leaf_count", [](const Tree& t) { return t.tree.leaf_count; })
         .def_prop_ro("depth", [](const Tree& t) { return t.tree.depth; })
-        .def_prop_ro("tri_count", [](const Tree& t) { return t.tree.prim_ids.size(); })
+        .def_prop_ro("tri_count", [](const Tree& t) { return t.tree.face_count; })
+        .def_prop_ro("ref_count", [](const Tree& t) { return t.tree.prim_ids.size(); })
         .def_prop_ro("memory_bytes", &Tree::memory_bytes)
         .def("layout_bytes", &Tree::layout_bytes, "traversal"_a)
         .def_prop_ro("build_seconds", [](const Tree& t) { return t.build_seconds; })

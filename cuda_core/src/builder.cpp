@@ -5,6 +5,7 @@
 #include <cstdlib>
 #include <stdexcept>
 #include <thread>
+#include <type_traits>
 
 #include "threads.h"
 
@@ -13,10 +14,13 @@ namespace bbh {
 BuilderKind builder_from_name(const std::string& name) {
     if (name == "median") return BuilderKind::Median;
     if (name == "sah") return BuilderKind::Sah;
-    throw std::invalid_argument("unknown builder '" + name + "' (expected 'median' or 'sah')");
+    if (name == "sbvh") return BuilderKind::Sbvh;
+    throw std::invalid_argument("unknown builder '" + name + "' (expected 'median', 'sah' or 'sbvh')");
 }
 
-const char* builder_name(BuilderKind kind) { return kind == BuilderKind::Median ? "median" : "sah"; }
+const char* builder_name(BuilderKind kind) {
+    return kind == BuilderKind::Median ? "median" : kind == BuilderKind::Sah ? "sah" : "sbvh";
+}
 
 namespace {
 
@@ -27,23 +31,81 @@ double half_area(const Box& b) {
 }
 
 struct PrimRef {
-    Box box;
+    Box box;  // the triangle's box, or (sbvh) the box of its part inside a node
     Vec3 centroid;
     int32_t index;
 };
 
+// The input triangles, for the spatial splits' clipping.
+struct TriangleSource {
+    const float* vertices;
+    const int32_t* faces;
+    Vec3 vertex(int32_t f, int c) const {
+        const float* p = vertices + 3 * size_t(faces[3 * size_t(f) + size_t(c)]);
+        return Vec3{p[0], p[1], p[2]};
+    }
+};
+
+bool is_empty(const Box& b) { return !(b.lo.x <= b.hi.x && b.lo.y <= b.hi.y && b.lo.z <= b.hi.z); }
+
+Box intersection(const Box& a, const Box& b) { return Box{vmax(a.lo, b.lo), vmin(a.hi, b.hi)}; }
+
+// Grows b by a point known in double: each coordinate rounded outwards to float.
+void grow_outwards(Box& b, const double p[3]) {
+    Vec3 lo, hi;
+    for (int a = 0; a < 3; ++a) {
+        float x = float(p[a]);
+        const float down = double(x) > p[a] ? std::nextafter(x, -kInf) : x;
+        const float up = double(x) < p[a] ? std::nextafter(x, kInf) : x;
+        (a == 0 ? lo.x : a == 1 ? lo.y : lo.z) = down;
+        (a == 0 ? hi.x : a == 1 ? hi.y : hi.z) = up;
+    }
+    b.grow(lo);
+    b.grow(hi);
+}
+
 // Subtrees at least this large get their own thread while threads are left.
 constexpr size_t kParallelMin = 4096;
+// sbvh: spatial splits are tried only where the best object split's two boxes overlap by more
+// than this fraction of the root's area (Stich, Friedrich and Dietrich 2009, who take 1e-5):
+// elsewhere they seldom win, and their binning is the build's dearest step. On the bunny with
+// 40 long slivers across it, 1e-3 kept 1e-5's box and triangle tests per ray (48.9, 12.8)
+// at 72 ms of build instead of 486 (the bunny alone: 72 ms; sah 33).
+constexpr double kSpatialOverlap = 1e-3;
+// ... and only in nodes of more than this many references (four leaves of eight): below it their
+// binning (each reference clipped against more bins, the deeper the node) took Suzanne's build
+// from 2.1 to 3.9 ms for 0.1 % of its box tests (bbh.comparisons.builder_benchmark).
+constexpr size_t kSpatialMinRefs = 32;
+
+// The best binned object split of a node: cost = sum over both sides of half area x count.
+struct ObjectSplit {
+    double cost = kInf;
+    int axis = -1;
+    uint32_t bin = 0;
+    Box left, right;
+};
+
+// The best spatial split: a plane at `pos` on `axis`; left and right as binned, with their
+// reference counts (a straddling triangle counted on both sides).
+struct SpatialSplit {
+    double cost = kInf;
+    int axis = -1;
+    float pos = 0.0f;
+    Box left, right;
+    size_t left_count = 0, right_count = 0;
+};
 
 class Builder {
 public:
     // tasks: how many subtree builds may run at once below this builder (1: sequential).
-    Builder(std::vector<PrimRef>& refs, const BuildParams& p, BuiltTree& out, int tasks = 1)
-        : refs_(refs), p_(p), out_(out), tasks_(tasks) {}
+    Builder(std::vector<PrimRef>& refs, const BuildParams& p, const TriangleSource& tris, double root_area,
+            BuiltTree& out, int tasks = 1)
+        : refs_(refs), p_(p), tris_(tris), root_area_(root_area), out_(out), tasks_(tasks) {}
 
     // Builds the subtree over refs_[begin, end) and returns its node index; nodes are
-    // appended in pre-order, so the left child is always the next node.
-    int32_t build(size_t begin, size_t end, uint32_t depth, int32_t parent) {
+    // appended in pre-order, so the left child is always the next node. budget: references
+    // this subtree's spatial splits may add.
+    int32_t build(size_t begin, size_t end, uint32_t depth, int32_t parent, size_t budget) {
         const int32_t index = int32_t(out_.nodes.size());
         out_.nodes.push_back(Node{});
         Box box;
@@ -51,8 +113,9 @@ public:
         const size_t count = end - begin;
         size_t mid = 0;
         uint32_t axis = 0;
+        SpatialSplit spatial;
         const bool depth_left = depth + 1 < p_.max_depth;
-        const bool split = depth_left && count > 1 && choose_split(begin, end, depth, box, mid, axis);
+        const bool split = depth_left && count > 1 && choose_split(begin, end, depth, box, budget, mid, axis, spatial);
         out_.depth = std::max(out_.depth, depth + 1);
         if (!split) {
             Node& leaf = out_.nodes[index];
@@ -63,21 +126,12 @@ public:
             return index;
         }
         int32_t right;
-        if (tasks_ > 1 && mid - begin >= kParallelMin && end - mid >= kParallelMin) {
-            // The two subtrees touch disjoint ranges of refs_: the right one is built on another
-            // thread into its own arrays and appended after the left one with its indices
-            // shifted, which gives exactly the sequential build's pre-order arrays.
-            BuiltTree sub;
-            const int right_tasks = tasks_ / 2;
-            tasks_ -= right_tasks;
-            std::thread worker([&] { Builder(refs_, p_, sub, right_tasks).build(mid, end, depth + 1, -1); });
-            build(begin, mid, depth + 1, index);
-            worker.join();
-            tasks_ += right_tasks;
-            right = splice(sub, index);
+        if (spatial.axis >= 0) {
+            axis = uint32_t(spatial.axis);
+            right = build_spatial_children(begin, end, depth, index, budget, spatial);
         } else {
-            build(begin, mid, depth + 1, index);
-            right = build(mid, end, depth + 1, index);
+            const size_t left_budget = share(budget, mid - begin, count);
+            right = build_children(refs_, begin, mid, refs_, mid, end, depth, index, left_budget, budget - left_budget);
         }
         Node& node = out_.nodes[index];
         node = Node{box, right, parent, int32_t(out_.nodes.size()), 0, 0, axis};
@@ -85,6 +139,32 @@ public:
     }
 
 private:
+    static size_t share(size_t budget, size_t part, size_t whole) {
+        return whole ? size_t(double(budget) * double(part) / double(whole)) : 0;
+    }
+
+    // Builds the left child over left[lb, le) (appended next) and the right one over
+    // right[rb, re); returns the right child's index.
+    int32_t build_children(std::vector<PrimRef>& left, size_t lb, size_t le, std::vector<PrimRef>& right, size_t rb,
+                           size_t re, uint32_t depth, int32_t index, size_t left_budget, size_t right_budget) {
+        if (tasks_ > 1 && le - lb >= kParallelMin && re - rb >= kParallelMin) {
+            // The two subtrees touch disjoint references: the right one is built on another
+            // thread into its own arrays and appended after the left one with its indices
+            // shifted, which gives exactly the sequential build's pre-order arrays.
+            BuiltTree sub;
+            const int right_tasks = tasks_ / 2;
+            const int left_tasks = tasks_ - right_tasks;
+            std::thread worker([&] {
+                Builder(right, p_, tris_, root_area_, sub, right_tasks).build(rb, re, depth + 1, -1, right_budget);
+            });
+            Builder(left, p_, tris_, root_area_, out_, left_tasks).build(lb, le, depth + 1, index, left_budget);
+            worker.join();
+            return splice(sub, index);
+        }
+        Builder(left, p_, tris_, root_area_, out_, tasks_).build(lb, le, depth + 1, index, left_budget);
+        return Builder(right, p_, tris_, root_area_, out_, tasks_).build(rb, re, depth + 1, index, right_budget);
+    }
+
     // Appends a subtree built on its own (root at 0, parent -1) as a child of `parent`.
     int32_t splice(const BuiltTree& sub, int32_t parent) {
         const int32_t node_base = int32_t(out_.nodes.size());
@@ -102,16 +182,17 @@ private:
         return node_base;
     }
 
-    // Decides whether and where to split; reorders refs_[begin, end) so that [begin, mid)
-    // goes left.
-    bool choose_split(size_t begin, size_t end, uint32_t depth, const Box& box, size_t& mid, uint32_t& axis) {
+    // Decides whether and where to split. An object split reorders refs_[begin, end) so that
+    // [begin, mid) goes left; a spatial split is returned in `spatial` (axis >= 0).
+    bool choose_split(size_t begin, size_t end, uint32_t depth, const Box& box, size_t budget, size_t& mid,
+                      uint32_t& axis, SpatialSplit& spatial) {
         if (p_.builder == BuilderKind::Median) {
             if (end - begin <= p_.leaf_size) return false;
             axis = depth % 3;
             split_at_median(begin, end, axis, mid);
             return true;
         }
-        return choose_sah_split(begin, end, box, mid, axis);
+        return choose_sah_split(begin, end, box, budget, mid, axis, spatial);
     }
 
     void split_at_median(size_t begin, size_t end, uint32_t axis, size_t& mid) {
@@ -120,15 +201,55 @@ private:
                          [axis](const PrimRef& a, const PrimRef& b) { return a.centroid[axis] < b.centroid[axis]; });
     }
 
-    bool choose_sah_split(size_t begin, size_t end, const Box& box, size_t& mid, uint32_t& axis) {
+    bool choose_sah_split(size_t begin, size_t end, const Box& box, size_t budget, size_t& mid, uint32_t& axis,
+                          SpatialSplit& spatial) {
         const size_t count = end - begin;
         Box cbox;
         for (size_t k = begin; k < end; ++k) cbox.grow(refs_[k].centroid);
+        const ObjectSplit object = find_object_split(begin, end, cbox);
+        const double area = half_area(box);
+        const double leaf_cost = double(count);
+        if (object.axis < 0) {
+            // All centroids coincide: no plane separates them. Split by index so the
+            // build still terminates; keep small sets as one leaf.
+            if (count <= p_.leaf_size) return false;
+            axis = 0;
+            mid = begin + count / 2;
+            return true;
+        }
+        double best_cost = object.cost;
+        if (p_.builder == BuilderKind::Sbvh && budget > 0 && count > kSpatialMinRefs) {
+            const Box overlap = intersection(object.left, object.right);
+            if (!is_empty(overlap) && half_area(overlap) > kSpatialOverlap * root_area_) {
+                SpatialSplit s = find_spatial_split(begin, end, box);
+                if (s.axis >= 0 && s.cost < best_cost && s.left_count + s.right_count - count <= budget) {
+                    best_cost = s.cost;
+                    spatial = s;
+                }
+            }
+        }
+        const double split_cost = p_.sah_traversal_cost + (area > 0.0 ? best_cost / area : leaf_cost);
+        if (split_cost >= leaf_cost && count <= p_.leaf_size) {
+            spatial = SpatialSplit{};
+            return false;
+        }
+        if (spatial.axis >= 0) return true;
+        axis = uint32_t(object.axis);
         const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
-        double best_cost = kInf;
-        int best_axis = -1;
-        uint32_t best_bin = 0;
-        std::vector<Box> bin_box(bins);
+        const double scale = double(bins) / (double(cbox.hi[axis]) - double(cbox.lo[axis]));
+        const double lo = cbox.lo[axis];
+        auto it = std::partition(refs_.begin() + begin, refs_.begin() + end, [&](const PrimRef& r) {
+            return bin_of(r.centroid[axis], lo, scale, bins) <= object.bin;
+        });
+        mid = size_t(it - refs_.begin());
+        return true;
+    }
+
+    ObjectSplit find_object_split(size_t begin, size_t end, const Box& cbox) const {
+        const size_t count = end - begin;
+        const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
+        ObjectSplit best;
+        std::vector<Box> bin_box(bins), right_box(bins);
         std::vector<uint32_t> bin_count(bins);
         std::vector<double> right_cost(bins);
         for (int a = 0; a < 3; ++a) {
@@ -149,6 +270,7 @@ private:
                 acc.grow(bin_box[b]);
                 n += bin_count[b];
                 right_cost[b] = n ? half_area(acc) * double(n) : 0.0;
+                right_box[b] = acc;
             }
             acc = Box{};
             n = 0;
@@ -156,31 +278,156 @@ private:
                 acc.grow(bin_box[b]);
                 n += bin_count[b];
                 const double cost = (n ? half_area(acc) * double(n) : 0.0) + right_cost[b + 1];
-                if (n > 0 && n < count && cost < best_cost) {
-                    best_cost = cost; best_axis = a; best_bin = b;
-                }
+                if (n > 0 && n < count && cost < best.cost) best = ObjectSplit{cost, a, b, acc, right_box[b + 1]};
             }
         }
-        const double area = half_area(box);
-        const double leaf_cost = double(count);
-        if (best_axis < 0) {
-            // All centroids coincide: no plane separates them. Split by index so the
-            // build still terminates; keep small sets as one leaf.
-            if (count <= p_.leaf_size) return false;
-            axis = 0;
-            mid = begin + count / 2;
-            return true;
+        return best;
+    }
+
+    // The plane between spatial bins b - 1 and b of axis a over [lo, lo + extent].
+    static float plane(double lo, double extent, uint32_t b, uint32_t bins) {
+        return float(lo + extent * double(b) / double(bins));
+    }
+
+    // The boxes of the parts of triangle `index` (within `piece`) on either side of the plane
+    // x[axis] = pos: its vertices on each side and its edges' crossings of the plane, cut to
+    // the plane and to `piece`. Either may come out empty where the triangle's part inside
+    // `piece` lies on one side. Exact = true (the pieces the tree keeps): the crossings are
+    // computed in double and rounded outwards, so a box holds all of its part; false (the
+    // binning's estimates): in float.
+    template <bool Exact>
+    void split_reference(int32_t index, const Box& piece, int axis, float pos, Box& left, Box& right) const {
+        using Real = std::conditional_t<Exact, double, float>;
+        left = Box{};
+        right = Box{};
+        Real v[3][3];
+        for (int c = 0; c < 3; ++c) {
+            const Vec3 p = tris_.vertex(index, c);
+            v[c][0] = p.x; v[c][1] = p.y; v[c][2] = p.z;
         }
-        const double split_cost = p_.sah_traversal_cost + (area > 0.0 ? best_cost / area : leaf_cost);
-        if (split_cost >= leaf_cost && count <= p_.leaf_size) return false;
-        axis = uint32_t(best_axis);
-        const double scale = double(bins) / (double(cbox.hi[axis]) - double(cbox.lo[axis]));
-        const double lo = cbox.lo[axis];
-        auto it = std::partition(refs_.begin() + begin, refs_.begin() + end, [&](const PrimRef& r) {
-            return bin_of(r.centroid[axis], lo, scale, bins) <= best_bin;
-        });
-        mid = size_t(it - refs_.begin());
-        return true;
+        auto grow = [](Box& b, const Real* p) {
+            if constexpr (Exact) grow_outwards(b, p);
+            else b.grow(Vec3{p[0], p[1], p[2]});
+        };
+        for (int e = 0; e < 3; ++e) {
+            const Real* p = v[e];
+            const Real* q = v[(e + 1) % 3];
+            if (p[axis] <= pos) grow(left, p);
+            if (p[axis] >= pos) grow(right, p);
+            if ((p[axis] < pos && q[axis] > pos) || (p[axis] > pos && q[axis] < pos)) {
+                const Real t = (Real(pos) - p[axis]) / (q[axis] - p[axis]);
+                Real x[3];
+                for (int a = 0; a < 3; ++a) x[a] = p[a] + (q[a] - p[a]) * t;
+                x[axis] = pos;
+                grow(left, x);
+                grow(right, x);
+            }
+        }
+        auto set = [](Vec3& p, int a, float value) { (a == 0 ? p.x : a == 1 ? p.y : p.z) = value; };
+        if (!is_empty(left)) set(left.hi, axis, std::min(left.hi[axis], pos));
+        if (!is_empty(right)) set(right.lo, axis, std::max(right.lo[axis], pos));
+        left = intersection(left, piece);
+        right = intersection(right, piece);
+    }
+
+    SpatialSplit find_spatial_split(size_t begin, size_t end, const Box& box) const {
+        const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
+        SpatialSplit best;
+        std::vector<Box> bin_box(bins), right_box(bins);
+        std::vector<size_t> entries(bins), exits(bins), right_count(bins);
+        std::vector<double> right_cost(bins);
+        for (int a = 0; a < 3; ++a) {
+            const double lo = box.lo[a], extent = double(box.hi[a]) - lo;
+            if (!(extent > 0.0)) continue;
+            const double scale = double(bins) / extent;
+            std::fill(bin_box.begin(), bin_box.end(), Box{});
+            std::fill(entries.begin(), entries.end(), size_t(0));
+            std::fill(exits.begin(), exits.end(), size_t(0));
+            for (size_t k = begin; k < end; ++k) {
+                const PrimRef& r = refs_[k];
+                const uint32_t first = bin_of(r.box.lo[a], lo, scale, bins);
+                const uint32_t last = std::max(first, bin_of(r.box.hi[a], lo, scale, bins));
+                ++entries[first];
+                ++exits[last];
+                Box piece = r.box;
+                for (uint32_t b = first; b < last; ++b) {
+                    Box l, rest;
+                    split_reference<false>(r.index, piece, a, plane(lo, extent, b + 1, bins), l, rest);
+                    if (!is_empty(l)) bin_box[b].grow(l);
+                    piece = rest;
+                    if (is_empty(piece)) break;
+                }
+                if (!is_empty(piece)) bin_box[last].grow(piece);
+            }
+            Box acc;
+            size_t n = 0;
+            for (uint32_t b = bins - 1; b > 0; --b) {
+                acc.grow(bin_box[b]);
+                n += exits[b];
+                right_cost[b] = n ? half_area(acc) * double(n) : 0.0;
+                right_box[b] = acc;
+                right_count[b] = n;
+            }
+            acc = Box{};
+            n = 0;
+            for (uint32_t b = 0; b + 1 < bins; ++b) {
+                acc.grow(bin_box[b]);
+                n += entries[b];
+                const double cost = (n ? half_area(acc) * double(n) : 0.0) + right_cost[b + 1];
+                if (n > 0 && right_count[b + 1] > 0 && cost < best.cost)
+                    best = SpatialSplit{cost, a, plane(lo, extent, b + 1, bins), acc, right_box[b + 1], n,
+                                        right_count[b + 1]};
+            }
+        }
+        return best;
+    }
+
+    // Sorts refs_[begin, end) to the two sides of a spatial split: a triangle on one side goes
+    // there; one that straddles the plane goes whole to one side where that costs less than
+    // its two parts ("reference unsplitting") or where the budget is spent, else it is split.
+    // Falls back to halves by index where one side would be empty.
+    int32_t build_spatial_children(size_t begin, size_t end, uint32_t depth, int32_t index, size_t budget,
+                                   const SpatialSplit& s) {
+        const size_t count = end - begin;
+        std::vector<PrimRef> left, right;
+        left.reserve(s.left_count);
+        right.reserve(s.right_count);
+        const double al = half_area(s.left), ar = half_area(s.right);
+        const double nl = double(s.left_count), nr = double(s.right_count);
+        for (size_t k = begin; k < end; ++k) {
+            const PrimRef& r = refs_[k];
+            if (r.box.hi[s.axis] <= s.pos) { left.push_back(r); continue; }
+            if (r.box.lo[s.axis] >= s.pos) { right.push_back(r); continue; }
+            Box l, rr;
+            split_reference<true>(r.index, r.box, s.axis, s.pos, l, rr);
+            if (is_empty(rr)) { left.push_back(r); continue; }
+            if (is_empty(l)) { right.push_back(r); continue; }
+            Box whole_left = s.left, whole_right = s.right;
+            whole_left.grow(r.box);
+            whole_right.grow(r.box);
+            const double split_cost = al * nl + ar * nr;
+            const double to_left = half_area(whole_left) * nl + ar * (nr - 1.0);
+            const double to_right = al * (nl - 1.0) + half_area(whole_right) * nr;
+            const bool budget_left = left.size() + right.size() - (k - begin) < budget;
+            if ((to_left < split_cost || !budget_left) && to_left <= to_right) {
+                left.push_back(r);
+            } else if (to_right < split_cost || !budget_left) {
+                right.push_back(r);
+            } else {
+                left.push_back(PrimRef{l, (l.lo + l.hi) * 0.5f, r.index});
+                right.push_back(PrimRef{rr, (rr.lo + rr.hi) * 0.5f, r.index});
+            }
+        }
+        if (left.empty() || right.empty()) {  // a degenerate plane: halve by index
+            const size_t mid = begin + count / 2;
+            const size_t left_budget = share(budget, mid - begin, count);
+            return build_children(refs_, begin, mid, refs_, mid, end, depth, index, left_budget, budget - left_budget);
+        }
+        const size_t added = left.size() + right.size() - count;
+        const size_t rest = budget > added ? budget - added : 0;
+        const size_t left_budget = share(rest, left.size(), left.size() + right.size());
+        return build_children(left, 0, left.size(), right, 0, right.size(), depth, index, left_budget,
+                              rest - left_budget);
     }
 
     static uint32_t bin_of(float c, double lo, double scale, uint32_t bins) {
@@ -191,6 +438,8 @@ private:
 
     std::vector<PrimRef>& refs_;
     const BuildParams& p_;
+    const TriangleSource& tris_;
+    double root_area_;
     BuiltTree& out_;
     int tasks_;
 };
@@ -236,19 +485,22 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
         refs[f] = PrimRef{b, (b.lo + b.hi) * 0.5f, int32_t(f)};
     }
     BuiltTree out;
+    out.face_count = uint32_t(face_count);
     if (face_count == 0) return out;  // no nodes: every ray misses
     // From the boxes in input order, as brute_force does for the same triangles.
     const TreeFrame frame = tree_frame(face_count, [&](size_t f) { return refs[f].box; });
+    Box root;
+    for (const PrimRef& r : refs) root.grow(r.box);
+    const size_t budget = params.builder == BuilderKind::Sbvh
+                              ? size_t(double(std::max(params.split_budget, 0.0f)) * double(face_count)) : 0;
     out.nodes.reserve(2 * face_count);
-    out.prim_ids.reserve(face_count);
-    Builder(refs, params, out, build_threads(params)).build(0, face_count, 0, -1);
-    out.verts.resize(3 * face_count);
-    for (size_t k = 0; k < face_count; ++k) {
+    out.prim_ids.reserve(face_count + budget);
+    const TriangleSource tris{vertices, faces};
+    Builder(refs, params, tris, half_area(root), out, build_threads(params)).build(0, face_count, 0, -1, budget);
+    out.verts.resize(3 * out.prim_ids.size());
+    for (size_t k = 0; k < out.prim_ids.size(); ++k) {
         const int32_t f = out.prim_ids[k];
-        for (int c = 0; c < 3; ++c) {
-            const float* p = vertices + 3 * size_t(faces[3 * size_t(f) + c]);
-            out.verts[3 * k + c] = Vec3{p[0], p[1], p[2]};
-        }
+        for (int c = 0; c < 3; ++c) out.verts[3 * k + c] = tris.vertex(f, c);
     }
     // Built in world space (the structure does not depend on the scale), then stored scaled.
     scale_tree(out, frame);

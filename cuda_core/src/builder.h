@@ -9,9 +9,11 @@
 
 namespace bbh {
 
-enum class BuilderKind { Median, Sah };  // the article's median split; binned SAH
+// The article's median split; binned SAH; binned SAH with spatial splits (SBVH: a triangle may
+// be referenced by several leaves, each holding the part of it inside the leaf's box).
+enum class BuilderKind { Median, Sah, Sbvh };
 
-// "median" or "sah" -> the kind (std::invalid_argument for any other name), and back.
+// "median", "sah" or "sbvh" -> the kind (std::invalid_argument for any other name), and back.
 BuilderKind builder_from_name(const std::string& name);
 const char* builder_name(BuilderKind kind);
 
@@ -20,7 +22,11 @@ struct BuildParams {
     uint32_t leaf_size = 4;          // median: split while a node has more triangles than this;
                                      // sah: largest leaf the cost model may choose
     uint32_t max_depth = kMaxDepth;  // levels; a leaf is forced at the last one
-    uint32_t sah_bins = 16;
+    uint32_t sah_bins = 16;           // sah, sbvh: object-split bins; sbvh: spatial-split bins too
+    // sbvh: references beyond one per triangle that spatial splits may add, as a fraction of
+    // the triangle count (shared down the tree in proportion to each side's references, so
+    // the tree does not depend on the thread count).
+    float split_budget = 0.3f;
     float sah_traversal_cost = 8.0f;  // cost of one node visit relative to one triangle test
                                       // (bbh.core.DEFAULT_SAH_TRAVERSAL_COST: why 8)
     int threads = 0;                  // 0: BBH_BUILD_THREADS or every hardware thread; the tree
@@ -30,7 +36,9 @@ struct BuildParams {
 struct BuiltTree {
     std::vector<Node> nodes;
     std::vector<Vec3> verts;       // 3 per triangle, leaf order
-    std::vector<int32_t> prim_ids; // leaf order -> input triangle index
+    std::vector<int32_t> prim_ids; // leaf order -> input triangle index (sbvh: a triangle may appear
+                                   // in several leaves)
+    uint32_t face_count = 0;       // input triangles
     uint32_t depth = 0;            // levels (a lone leaf: 1)
     uint32_t leaf_count = 0;
     // Boxes and verts are stored times 2^frame_exp (tree_frame below: chosen from the mesh's

@@ -11,7 +11,7 @@
 namespace bbh {
 
 struct MeshAccelParams {
-    std::string builder = "sah";    // "median" or "sah"
+    std::string builder = "sah";    // "median", "sah" or "sbvh"
     std::string traversal = "wide8"; // any name of traversal_from_name()
     int64_t leaf_size = 0;          // 0: the builder's default; else 1 .. kMaxLeafSize
     bool robust = false;            // watertight triangle and conservative box tests
@@ -48,12 +48,12 @@ inline constexpr MeshAccelParam kMeshAccelParams[] = {
 // the Python API (bbh.core.DEFAULT_LEAF_SIZE, read from bbh._core.default_leaf_size). median 1:
 // the article's baseline counts (bench --table). sah 8: the 8-wide traversal (the scenes'
 // default) tests eight triangles, or a node's eight boxes, in one SIMD step; measured against
-// 2, 4 and 12 (README, "Defaults").
+// 2, 4 and 12 (README, "Defaults"); sbvh as sah.
 struct BuilderLeafSize {
     const char* builder;
     uint32_t leaf_size;
 };
-inline constexpr BuilderLeafSize kDefaultLeafSizes[] = {{"median", 1}, {"sah", 8}};
+inline constexpr BuilderLeafSize kDefaultLeafSizes[] = {{"median", 1}, {"sah", 8}, {"sbvh", 8}};
 
 // What MeshAccel::update did.
 struct MeshAccelUpdate {

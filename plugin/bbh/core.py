@@ -33,7 +33,9 @@ class BBH:
     """A bounding-box hierarchy over a triangle mesh, built on construction.
 
     builder: 'median' (the article's: split at the median centroid along depth % 3) or
-    'sah' (binned surface-area heuristic, split axis stored per node).
+    'sah' (binned surface-area heuristic, split axis stored per node) or 'sbvh' (binned SAH
+    with spatial splits: a triangle may be referenced by several leaves, each bounding only its
+    part inside; at most 30 % more references than triangles).
     leaf_size: median: split while a node holds more triangles; sah: largest leaf allowed.
     max_depth: levels at most (<= 64, the bit trail's width); a leaf is forced at the last.
     """

@@ -11,7 +11,7 @@ from . import _core
 
 # Traversal name -> the core's id (its Traversal value, which bindings.cpp dispatches on).
 TRAVERSALS = {name: i for i, name in enumerate(_core.traversal_names)}
-BUILDERS = ("median", "sah")
+BUILDERS = ("median", "sah", "sbvh")
 # What scenes (the Mitsuba integration, its CLI and experiments) use unless told otherwise: the
 # fastest configuration measured by `bbh bench --throughput`, not the article's.
 SCENE_BUILDER = "sah"

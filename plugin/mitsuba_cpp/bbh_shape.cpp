@@ -49,14 +49,15 @@ BBH-traced mesh (:monosp:`bbh`)
      own loader with this shape's ``to_world``, ``face_normals`` and ``flip_normals``.
  * - builder
    - |string|
-   - ``sah`` (binned surface-area heuristic) or ``median`` (the reference article's). (Default: ``sah``)
+   - ``sah`` (binned surface-area heuristic), ``sbvh`` (binned SAH with spatial splits: for meshes
+     whose long triangles cross many small ones) or ``median`` (the reference article's). (Default: ``sah``)
  * - traversal
    - |string|
    - ``wide8`` (8-wide nodes, AVX2/AVX-512), ``wide``, ``ordered``, ``dirheur``, ``cutoff`` or
      ``baseline``. (Default: ``wide8``)
  * - leaf_size
    - |int|
-   - Largest leaf (sah) or split threshold (median), 1 to 1024. (Default: 8 for sah, 1 for median)
+   - Largest leaf (sah) or split threshold (median), 1 to 1024. (Default: 8 for sah and sbvh, 1 for median)
  * - robust
    - |bool|
    - Watertight triangle test and conservative box tests. (Default: |false|)
