@@ -95,6 +95,42 @@ struct SpatialSplit {
     size_t left_count = 0, right_count = 0;
 };
 
+// The SAH sweep over one axis's bins: the planes between bins b and b + 1 priced as half area x
+// references on either side, with the left side's references counted by `enters` (the
+// references starting in a bin) and the right side's by `exits` (those ending in one); the
+// object split counts each reference once in both. Calls plane(b, cost, left box, left count,
+// right box, right count) for each plane.
+struct BinSweep {
+    std::vector<Box> right_box;
+    std::vector<size_t> right_count;
+    std::vector<double> right_cost;
+
+    explicit BinSweep(uint32_t bins) : right_box(bins), right_count(bins), right_cost(bins) {}
+
+    template <class Plane>
+    void run(const std::vector<Box>& bin_box, const std::vector<size_t>& enters, const std::vector<size_t>& exits,
+             Plane&& plane) {
+        const uint32_t bins = uint32_t(bin_box.size());
+        Box acc;
+        size_t n = 0;
+        for (uint32_t b = bins - 1; b > 0; --b) {  // from the right, then from the left
+            acc.grow(bin_box[b]);
+            n += exits[b];
+            right_cost[b] = n ? half_area(acc) * double(n) : 0.0;
+            right_box[b] = acc;
+            right_count[b] = n;
+        }
+        acc = Box{};
+        n = 0;
+        for (uint32_t b = 0; b + 1 < bins; ++b) {
+            acc.grow(bin_box[b]);
+            n += enters[b];
+            const double cost = (n ? half_area(acc) * double(n) : 0.0) + right_cost[b + 1];
+            plane(b, cost, acc, n, right_box[b + 1], right_count[b + 1]);
+        }
+    }
+};
+
 class Builder {
 public:
     // tasks: how many subtree builds may run at once below this builder (1: sequential).
@@ -249,37 +285,24 @@ private:
         const size_t count = end - begin;
         const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
         ObjectSplit best;
-        std::vector<Box> bin_box(bins), right_box(bins);
-        std::vector<uint32_t> bin_count(bins);
-        std::vector<double> right_cost(bins);
+        std::vector<Box> bin_box(bins);
+        std::vector<size_t> bin_count(bins);
+        BinSweep sweep(bins);
         for (int a = 0; a < 3; ++a) {
             const double extent = double(cbox.hi[a]) - double(cbox.lo[a]);
             if (!(extent > 0.0)) continue;
             std::fill(bin_box.begin(), bin_box.end(), Box{});
-            std::fill(bin_count.begin(), bin_count.end(), 0u);
+            std::fill(bin_count.begin(), bin_count.end(), size_t(0));
             const double scale = double(bins) / extent;
             for (size_t k = begin; k < end; ++k) {
                 const uint32_t b = bin_of(refs_[k].centroid[a], cbox.lo[a], scale, bins);
                 bin_box[b].grow(refs_[k].box);
                 ++bin_count[b];
             }
-            // Sweep from the right, then from the left, pricing every plane between bins.
-            Box acc;
-            uint32_t n = 0;
-            for (uint32_t b = bins - 1; b > 0; --b) {
-                acc.grow(bin_box[b]);
-                n += bin_count[b];
-                right_cost[b] = n ? half_area(acc) * double(n) : 0.0;
-                right_box[b] = acc;
-            }
-            acc = Box{};
-            n = 0;
-            for (uint32_t b = 0; b + 1 < bins; ++b) {
-                acc.grow(bin_box[b]);
-                n += bin_count[b];
-                const double cost = (n ? half_area(acc) * double(n) : 0.0) + right_cost[b + 1];
-                if (n > 0 && n < count && cost < best.cost) best = ObjectSplit{cost, a, b, acc, right_box[b + 1]};
-            }
+            sweep.run(bin_box, bin_count, bin_count,
+                      [&](uint32_t b, double cost, const Box& l, size_t n, const Box& r, size_t) {
+                          if (n > 0 && n < count && cost < best.cost) best = ObjectSplit{cost, a, b, l, r};
+                      });
         }
         return best;
     }
@@ -333,9 +356,9 @@ private:
     SpatialSplit find_spatial_split(size_t begin, size_t end, const Box& box) const {
         const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
         SpatialSplit best;
-        std::vector<Box> bin_box(bins), right_box(bins);
-        std::vector<size_t> entries(bins), exits(bins), right_count(bins);
-        std::vector<double> right_cost(bins);
+        std::vector<Box> bin_box(bins);
+        std::vector<size_t> entries(bins), exits(bins);
+        BinSweep sweep(bins);
         for (int a = 0; a < 3; ++a) {
             const double lo = box.lo[a], extent = double(box.hi[a]) - lo;
             if (!(extent > 0.0)) continue;
@@ -359,25 +382,11 @@ private:
                 }
                 if (!is_empty(piece)) bin_box[last].grow(piece);
             }
-            Box acc;
-            size_t n = 0;
-            for (uint32_t b = bins - 1; b > 0; --b) {
-                acc.grow(bin_box[b]);
-                n += exits[b];
-                right_cost[b] = n ? half_area(acc) * double(n) : 0.0;
-                right_box[b] = acc;
-                right_count[b] = n;
-            }
-            acc = Box{};
-            n = 0;
-            for (uint32_t b = 0; b + 1 < bins; ++b) {
-                acc.grow(bin_box[b]);
-                n += entries[b];
-                const double cost = (n ? half_area(acc) * double(n) : 0.0) + right_cost[b + 1];
-                if (n > 0 && right_count[b + 1] > 0 && cost < best.cost)
-                    best = SpatialSplit{cost, a, plane(lo, extent, b + 1, bins), acc, right_box[b + 1], n,
-                                        right_count[b + 1]};
-            }
+            sweep.run(bin_box, entries, exits,
+                      [&](uint32_t b, double cost, const Box& l, size_t nl, const Box& r, size_t nr) {
+                          if (nl > 0 && nr > 0 && cost < best.cost)
+                              best = SpatialSplit{cost, a, plane(lo, extent, b + 1, bins), l, r, nl, nr};
+                      });
         }
         return best;
     }
