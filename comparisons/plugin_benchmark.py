@@ -34,6 +34,7 @@ from pathlib import Path
 import numpy as np
 
 from bbh.data import mesh_dir, scene_dir
+from bbh.names import BUILDERS, SCENE_BUILDER
 
 TEST_SCENES = Path(__file__).resolve().parents[1] / "data" / "mitsuba-test-scenes"
 
@@ -63,21 +64,21 @@ ICOSPHERES = 439
 ICOSPHERE_LEVEL = 4  # 5,120 triangles each
 
 
-def _bunny_direct(mi, kind: str, res: int, spp: int):
+def _bunny_direct(mi, kind: str, res: int, spp: int, params: dict):
     T = mi.ScalarTransform4f
     mesh = {"type": "ply", "filename": str(mesh_dir() / "bunny.ply"),
             "to_world": T().translate([0.1, -0.6, 0]).scale(6)}
     bsdf = {"type": "diffuse", "reflectance": {"type": "rgb", "value": [0.7, 0.5, 0.3]}}
     floor = {"type": "rectangle", "to_world": T().translate([0, -0.4, 0]).rotate([1, 0, 0], -90).scale(3)}
-    return mi.load_dict(_grouped(kind, {
+    return mi.load_dict(_grouped(kind, params, {
         "type": "scene", "integrator": {"type": "direct"},
         "l1": {"type": "point", "position": [1, 2, 3], "intensity": 10},
         "l2": {"type": "point", "position": [-2, 1, 2], "intensity": 6},
         "sensor": _camera(mi, [0, 0.2, 2.5], [0, 0, 0], 30, res, spp),
-        "bunny": _shape(kind, mesh, bsdf=bsdf), "floor": _shape(kind, floor)}))
+        "bunny": _shape(kind, params, mesh, bsdf=bsdf), "floor": _shape(kind, params, floor)}))
 
 
-def _many_meshes(mi, kind: str, res: int, spp: int, folder: Path):
+def _many_meshes(mi, kind: str, res: int, spp: int, folder: Path, params: dict):
     """ICOSPHERES spheres of one PLY file at random places, sizes and in ten colours."""
     ply = folder / f"icosphere{ICOSPHERE_LEVEL}.ply"
     if not ply.is_file():
@@ -101,8 +102,8 @@ def _many_meshes(mi, kind: str, res: int, spp: int, folder: Path):
     for i in range(ICOSPHERES):
         mesh = {"type": "ply", "filename": str(ply),
                 "to_world": T().translate(rng.uniform([-6, -3, -6], [6, 3, 6]).tolist()).scale(float(rng.uniform(0.2, 0.6)))}
-        d[f"sphere{i}"] = _shape(kind, mesh, bsdf={"type": "ref", "id": f"bsdf{i % 10}"})
-    return mi.load_dict(_grouped(kind, d))
+        d[f"sphere{i}"] = _shape(kind, params, mesh, bsdf={"type": "ref", "id": f"bsdf{i % 10}"})
+    return mi.load_dict(_grouped(kind, params, d))
 
 
 def _camera(mi, origin, target, fov, res, spp):
@@ -112,11 +113,11 @@ def _camera(mi, origin, target, fov, res, spp):
             "sampler": {"type": "independent", "sample_count": spp}}
 
 
-def _shape(kind: str, mesh: dict, **extra) -> dict:
-    return {"type": "bbh", "mesh": mesh, **extra} if kind == "bbh" else dict(mesh, **extra)
+def _shape(kind: str, params: dict, mesh: dict, **extra) -> dict:
+    return {"type": "bbh", "mesh": mesh, **params, **extra} if kind == "bbh" else dict(mesh, **extra)
 
 
-def _grouped(kind: str, scene: dict) -> dict:
+def _grouped(kind: str, params: dict, scene: dict) -> dict:
     """The scene's bbh shapes traced through one group BBH, as `bbh render` loads XML scenes
     (scene_load.group_wrappers)."""
     if kind != "bbh":
@@ -126,16 +127,17 @@ def _grouped(kind: str, scene: dict) -> dict:
     members = [k for k, v in scene.items() if isinstance(v, dict) and v.get("type") == "bbh"]
     for k in members:
         scene[k]["group_member"] = True
-    scene[GROUP_ID] = {"type": "bbh", **{f"_member_{k}": {"type": "ref", "id": k} for k in members}}
+    scene[GROUP_ID] = {"type": "bbh", **params, **{f"_member_{k}": {"type": "ref", "id": k} for k in members}}
     return scene
 
 
-def load(mi, scene: BenchScene, kind: str, work: Path):
-    """The scene over Mitsuba's meshes (kind 'mesh') or over bbh shapes ('bbh')."""
+def load(mi, scene: BenchScene, kind: str, work: Path, builder: str = SCENE_BUILDER):
+    """The scene over Mitsuba's meshes (kind 'mesh') or over bbh shapes ('bbh') built by `builder`."""
+    params = {"builder": builder}
     if scene.name == "bunny_direct":
-        return _bunny_direct(mi, kind, scene.res, scene.spp)
+        return _bunny_direct(mi, kind, scene.res, scene.spp, params)
     if scene.name == "many_meshes":
-        return _many_meshes(mi, kind, scene.res, scene.spp, work)
+        return _many_meshes(mi, kind, scene.res, scene.spp, work, params)
     from bbh.mitsuba.loading import load_scene
 
     test = scene.xml.startswith("tests/")
@@ -145,7 +147,7 @@ def load(mi, scene: BenchScene, kind: str, work: Path):
     defines = {"integrator": scene.integrator, "spp": scene.spp} if test else None
     search = [TEST_SCENES / "common"] if test else []
     _, s, _ = load_scene(path, "llvm_ad_rgb", defines, scene.res, scene.spp,
-                         bbh_shapes={} if kind == "bbh" else None, for_integrators=False, search_paths=search)
+                         bbh_shapes=dict(params) if kind == "bbh" else None, for_integrators=False, search_paths=search)
     return s
 
 
@@ -158,7 +160,7 @@ def _timed(mi, dr, s, spp, seed) -> float:
     return time.perf_counter() - start
 
 
-def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None) -> dict:
+def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None, builder: str = SCENE_BUILDER) -> dict:
     import bbh.mitsuba  # noqa: F401  (the plugin)
     import drjit as dr
     import mitsuba as mi
@@ -168,7 +170,7 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
     work = work or Path("out") / "plugin_benchmark"
     rows = []
     for sc in scenes:
-        loaded = {kind: load(mi, sc, kind, work) for kind in ("mesh", "bbh")}
+        loaded = {kind: load(mi, sc, kind, work, builder) for kind in ("mesh", "bbh")}
         for s in loaded.values():
             _timed(mi, dr, s, sc.spp, 0)  # compiles the kernels
         times = {kind: [] for kind in loaded}
@@ -185,10 +187,10 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
                      "mesh_seconds": med["mesh"], "bbh_seconds": med["bbh"], "ratio": med["bbh"] / med["mesh"]})
         del loaded
     geo = math.exp(statistics.fmean(math.log(r["ratio"]) for r in rows)) if rows else float("nan")
-    return {"variant": "llvm_ad_rgb", "repeats": repeats, "rows": rows, "geometric_mean_ratio": geo}
+    return {"variant": "llvm_ad_rgb", "builder": builder, "repeats": repeats, "rows": rows, "geometric_mean_ratio": geo}
 
 
-def profile(scenes, kind: str, repeats: int, work: Path | None = None) -> dict:
+def profile(scenes, kind: str, repeats: int, work: Path | None = None, builder: str = SCENE_BUILDER) -> dict:
     """Renders each scene over one tracer only (kind 'mesh' or 'bbh'), once untimed and then
     `repeats` times: a run for a profiler, whose samples then belong to that tracer alone."""
     import bbh.mitsuba  # noqa: F401  (the plugin)
@@ -200,7 +202,7 @@ def profile(scenes, kind: str, repeats: int, work: Path | None = None) -> dict:
     work = work or Path("out") / "plugin_benchmark"
     seconds = {}
     for sc in scenes:
-        s = load(mi, sc, kind, work)
+        s = load(mi, sc, kind, work, builder)
         _timed(mi, dr, s, sc.spp, 0)
         seconds[sc.name] = statistics.median(_timed(mi, dr, s, sc.spp, r + 1) for r in range(repeats))
         del s
@@ -224,6 +226,8 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--scenes", type=parse_scenes, default=SCENES, help="comma-separated names (default: all)")
     p.add_argument("--repeats", type=int, default=3, help="timed renders per scene and tracer (default 3)")
+    p.add_argument("--builder", choices=BUILDERS, default=SCENE_BUILDER,
+                   help=f"builder of the bbh shapes (default: {SCENE_BUILDER}, the scenes' default)")
     p.add_argument("--json", action="store_true")
     p.add_argument("--profile", choices=("mesh", "bbh"), default=None,
                    help="render over this tracer only and print the median seconds: a run to profile, "
@@ -232,7 +236,7 @@ def main(argv=None) -> int:
     if a.repeats < 1:
         p.error("--repeats must be at least 1")
     if a.profile:
-        out = profile(a.scenes, a.profile, a.repeats)
+        out = profile(a.scenes, a.profile, a.repeats, builder=a.builder)
         if a.json:
             emit_json(out)
         else:
@@ -240,7 +244,7 @@ def main(argv=None) -> int:
                 print(f"{name}: {sec:.3f} s over {a.profile} (median of {a.repeats})")
         return 0
     with tqdm(total=len(a.scenes) * a.repeats, desc="plugin benchmark", disable=a.json) as bar:
-        out = run(a.scenes, a.repeats, progress=bar)
+        out = run(a.scenes, a.repeats, progress=bar, builder=a.builder)
     if a.json:
         emit_json(out)
         return 0
@@ -248,7 +252,8 @@ def main(argv=None) -> int:
              f"{r['mesh_seconds']:.3f}", f"{r['bbh_seconds']:.3f}", f"{r['ratio']:.2f}"] for r in out["rows"]]
     rows.append(["geometric mean", "", "", "", "", "", f"{out['geometric_mean_ratio']:.2f}"])
     print(format_table(["scene", "film", "spp", "bbh shapes", "Mitsuba's meshes s", "bbh shapes s", "bbh / Mitsuba"],
-                       rows, f"the scene's own integrator, llvm_ad_rgb, median of {a.repeats}, tracers interleaved"))
+                       rows, f"the scene's own integrator, llvm_ad_rgb, median of {a.repeats}, tracers interleaved, "
+                             f"bbh shapes built by {a.builder}"))
     return 0
 
 

@@ -23,3 +23,20 @@ def test_profile_renders_one_tracer(capsys):
 def test_profile_refuses_an_unknown_tracer():
     with pytest.raises(SystemExit):
         plugin_benchmark.main(["--profile", "embree", "--scenes", "icosahedron"])
+
+
+@pytest.mark.parametrize("name", ["bunny_direct", "icosahedron"])
+def test_the_builder_reaches_every_bbh_shape(tmp_path, name):
+    import mitsuba as mi
+
+    (scene,) = plugin_benchmark.parse_scenes(name)
+    small = plugin_benchmark.BenchScene(scene.name, 16, 4, scene.xml, scene.integrator)
+    mi.set_variant("llvm_ad_rgb")
+    s = plugin_benchmark.load(mi, small, "bbh", tmp_path, builder="sbvh")
+    shapes = [str(sh) for sh in s.shapes() if sh.class_name() in ("BBHShape", "BBHGroup")]
+    assert shapes and all('builder = "sbvh"' in text for text in shapes)
+
+
+def test_an_unknown_builder_is_refused():
+    with pytest.raises(SystemExit):
+        plugin_benchmark.main(["--builder", "kdtree", "--scenes", "icosahedron"])

@@ -130,7 +130,9 @@ public:
 
     std::string to_string() const override {
         std::ostringstream oss;
-        oss << "BBHGroup[" << std::endl << "  members = " << m_members.size() << ", triangles = " << m_member_of.size();
+        oss << "BBHGroup[" << std::endl << "  members = " << m_members.size() << ", triangles = " << m_member_of.size()
+            << "," << std::endl << "  builder = \"" << m_params.builder << "\", traversal = \"" << m_params.traversal
+            << "\", robust = " << (m_params.robust ? "true" : "false");
         if (m_accel)
             oss << "," << std::endl
                 << "  nodes = " << m_accel->node_count() << ", depth = " << m_accel->depth()
