@@ -86,9 +86,10 @@ def _many_meshes(mi, kind: str, res: int, spp: int, folder: Path, params: dict):
 
         v, f = icosphere(ICOSPHERE_LEVEL)
         mesh = mi.Mesh("icosphere", len(v), len(f))
-        params = mi.traverse(mesh)
-        params["vertex_positions"], params["faces"] = mi.Float(v.ravel()), mi.UInt32(f.ravel().astype(np.uint32))
-        params.update()
+        mesh_params = mi.traverse(mesh)
+        mesh_params["vertex_positions"] = mi.Float(v.ravel())
+        mesh_params["faces"] = mi.UInt32(f.ravel().astype(np.uint32))
+        mesh_params.update()
         folder.mkdir(parents=True, exist_ok=True)
         mesh.write_ply(str(ply))
     T = mi.ScalarTransform4f

@@ -25,7 +25,7 @@ def test_profile_refuses_an_unknown_tracer():
         plugin_benchmark.main(["--profile", "embree", "--scenes", "icosahedron"])
 
 
-@pytest.mark.parametrize("name", ["bunny_direct", "icosahedron"])
+@pytest.mark.parametrize("name", ["bunny_direct", "many_meshes", "icosahedron"])
 def test_the_builder_reaches_every_bbh_shape(tmp_path, name):
     import mitsuba as mi
 
