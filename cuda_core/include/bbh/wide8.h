@@ -21,7 +21,9 @@ namespace detail {
 template <bool AnyHit, class Isect, class Counter>
 struct Wide8Walk {
     Box8Ray br;
-    Ray ray;
+    // The caller's ray, which outlives the walk: read in place, not copied (a copy's vector loads
+    // of a ray the caller had just built field by field stalled on store forwarding, once per ray).
+    const Ray* ray;
     typename Isect::RayData rd;
     Hit best;
     Counter counter;
@@ -34,9 +36,10 @@ struct Wide8Walk {
     alignas(32) uint32_t stack_tris[kWide8Stack + kWide8Width];
     alignas(32) float stack_t[kWide8Stack + kWide8Width];
 
-    // Starts at the root; best.t is the ray's tmax. False when there is nothing to walk.
+    // Starts at the root; best.t is the ray's tmax. False when there is nothing to walk. r must
+    // outlive the walk.
     BBH_HD bool start(const Wide8View& w, const Ray& r, const typename Isect::RayData& data) {
-        ray = r;
+        ray = &r;
         rd = data;
         best = Hit{};
         best.t = r.tmax;
@@ -54,7 +57,7 @@ struct Wide8Walk {
     BBH_HD_INLINED bool step(const Wide8View& w) {
         if (tris == 0) {
             if (enter_node(w)) return true;
-        } else if (test_wide8_leaf<AnyHit, Isect>(w, child, tris, ray, rd, best, counter)) {
+        } else if (test_wide8_leaf<AnyHit, Isect>(w, child, tris, *ray, rd, best, counter)) {
             return false;  // any-hit: done
         }
         for (;;) {

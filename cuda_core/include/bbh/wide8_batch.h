@@ -327,7 +327,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     // interleaved walks (wide8_walks.h), the others one by one.
     const bool interleave = !Isect::is_robust && w.prefetch;
     struct NoWalks {  // robust mode's: two walks of its rays spill registers (measured slower)
-        void add(const QueuedRay&) {}
+        void add(const PacketRays&, int, int64_t, float) {}
         void run(const Wide8View&, const HitBatch&, CounterTotals&, bool) {}
         bool refine_t = true;
     };
@@ -391,7 +391,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         const uint32_t walked = interleave ? single_lanes : 0u;
         for (uint32_t m = walked; m; m &= m - 1) {
             const int k = lowest_bit(m);
-            walks.add(QueuedRay{r[k], first + k, t_back[k]});
+            walks.add(r, k, first + k, t_back[k]);
         }
         if (single_lanes && !interleave) {
             typename Isect::RayData rd[kPacketLanes];

@@ -13,7 +13,9 @@
 #pragma once
 #include "ray_batch.h"
 #include "wide8.h"
+#include "wide8_packet.h"
 
+#if BBH_AVX2  // host code of the AVX2 and AVX-512 builds, as the batch loop (wide8_batch.h)
 namespace bbh {
 namespace detail {
 
@@ -30,8 +32,18 @@ public:
     static constexpr int kWalks = 2;
     bool refine_t = true;  // false: hit distances unrefined (TraceOptions::refine_t)
 
-    // Queues a ray. At most kQueue between two calls of run.
-    void add(const QueuedRay& q) { queue_[queued_++] = q; }
+    InterleavedWalks() {
+        for (int s = 0; s < kSlots; ++s) free_[s] = uint8_t(s);
+    }
+
+    // Queues lane k of a packet's rays. At most kQueue between two calls of run.
+    BBH_INLINED void add(const PacketRays& rays, int k, int64_t index, float t_back) {
+        const uint8_t s = free_[--free_count_];
+        slots_[s].ray = rays[k];  // field by field from the packet's lanes: no copy to stall on
+        slots_[s].index = index;
+        slots_[s].t_back = t_back;
+        queue_[queued_++] = s;
+    }
 
     // Steps the walks, a finished one taking the next queued ray, until one is over with no ray
     // left to take (drain: until every walk is over). Finished rays' hits are written to out.
@@ -55,12 +67,16 @@ public:
 
 private:
     static constexpr int kQueue = 8;  // one group: run returns with the queue empty
+    // The rays queued and those of the live walks, each in a slot of its own until its walk is
+    // over (a walk reads its ray in place: Wide8Walk::ray), so at most kQueue + kWalks.
+    static constexpr int kSlots = kQueue + kWalks;
 
     // Starts walk j on the next queued ray that has something to walk; false when none is left.
     bool refill(int j, const Wide8View& w, const HitBatch& out, CounterTotals& totals) {
         while (taken_ < queued_) {
-            ray_[j] = queue_[taken_++];
-            if (walk_[j].start(w, ray_[j].ray, Isect::prepare(ray_[j].ray))) {
+            slot_of_[j] = queue_[taken_++];
+            const Ray& ray = slots_[slot_of_[j]].ray;
+            if (walk_[j].start(w, ray, Isect::prepare(ray))) {
                 live_[j] = true;
                 break;
             }
@@ -70,23 +86,29 @@ private:
         return live_[j];
     }
 
+    // Writes walk j's hit and frees its ray's slot.
     void finish(int j, const Wide8View& w, const HitBatch& out, CounterTotals& totals) {
         const Hit& h = walk_[j].best;
-        const int64_t i = ray_[j].index;
+        const QueuedRay& q = slots_[slot_of_[j]];
         const bool hit = h.found();
         float t = h.t;
         if constexpr (!Isect::is_robust)  // the fast hit's t, refined (triangle.h: refined_t)
-            if (hit && refine_t) t = refined_hit_t(w.blocks, h.slot, ray_[j].ray, t);
-        out.write(i, hit, t * ray_[j].t_back, h.u, h.v, h.prim);
+            if (hit && refine_t) t = refined_hit_t(w.blocks, h.slot, q.ray, t);
+        out.write(q.index, hit, t * q.t_back, h.u, h.v, h.prim);
         totals.add_ray(hit);
+        free_[free_count_++] = slot_of_[j];
     }
 
     Wide8Walk<AnyHit, Isect, ProductionMode> walk_[kWalks];
-    QueuedRay ray_[kWalks];
     bool live_[kWalks] = {};
-    QueuedRay queue_[kQueue];
+    uint8_t slot_of_[kWalks] = {};
+    QueuedRay slots_[kSlots];
+    uint8_t free_[kSlots];
+    int free_count_ = kSlots;
+    uint8_t queue_[kQueue];  // slots of the queued rays, in order
     int queued_ = 0, taken_ = 0;
 };
 
 }  // namespace detail
 }  // namespace bbh
+#endif
