@@ -9,9 +9,11 @@ quality Mitsuba asks for) beside them.
 | icospheres | 439 level-4 icospheres at the plugin benchmark's random places and sizes (2.2M triangles, the size of its `many_meshes` scene), with --big |
 
 Per mesh and builder: build milliseconds (median of the repeats), triangle references in the
-leaves (per triangle), box and triangle tests per ray (counting mode), and the wide8
-traversal's Mrays/s on the article's rays (median, builders interleaved). Every tree's hits are
-compared with the first builder's: spatial splits change the tree, never a hit.
+leaves (per triangle), box and triangle tests per ray (counting mode), the wide8 traversal's
+Mrays/s on the article's rays (median, builders interleaved), and what a refit in place (the same
+positions) does to the tree's SAH cost: a refitted leaf bounds its triangles whole, so a spatial
+split's clipping is lost. Every tree's hits are compared with the first builder's: spatial splits
+change the tree, never a hit.
 """
 from __future__ import annotations
 
@@ -76,6 +78,17 @@ def mitsuba_build_seconds(vertices, faces, repeats: int) -> float:
     return statistics.median(MitsubaNativePeer(vertices, faces).build_seconds for _ in range(repeats))
 
 
+def refit_cost_growth(tree: bbh.BBH) -> float:
+    """The tree's wide8 SAH cost after a refit to its own positions, over its cost as built (on a
+    copy: the tree itself is left as built)."""
+    copy = bbh.BBH(tree.vertices, tree.faces, builder=tree.builder)
+    o, d = bbh.article_rays(tree.vertices, 1)
+    copy.trace(o, d, traversal="wide8")  # builds the wide8 layout, which sah_cost reads
+    built = copy.sah_cost("wide8")
+    copy.refit(tree.vertices)
+    return copy.sah_cost("wide8") / built
+
+
 def run(meshes=MESHES, builders=BUILDERS, rays: int = 1_000_000, repeats: int = 5, mitsuba: bool = True,
         progress=None) -> dict:
     rows = []
@@ -106,6 +119,7 @@ def run(meshes=MESHES, builders=BUILDERS, rays: int = 1_000_000, repeats: int = 
             if progress:
                 progress.update(1)
         embree_ms = mitsuba_build_seconds(v, f, repeats) * 1e3 if mitsuba else None
+        refit_growth = {b: refit_cost_growth(trees[b]) for b in builders}
         base = statistics.median(seconds[builders[0]])
         for b in builders:
             t = statistics.median(seconds[b])
@@ -113,7 +127,7 @@ def run(meshes=MESHES, builders=BUILDERS, rays: int = 1_000_000, repeats: int = 
                          "build_ms": statistics.median(build[b]) * 1e3, "mitsuba_build_ms": embree_ms,
                          "refs_per_tri": trees[b]._tree.ref_count / len(f),
                          "box_tests": float(counts[b].box_tests.mean()), "tri_tests": float(counts[b].tri_tests.mean()),
-                         "mrays_s": rays / t / 1e6, "time_ratio": t / base})
+                         "mrays_s": rays / t / 1e6, "time_ratio": t / base, "refit_cost_ratio": refit_growth[b]})
         del trees
     return {"rays": rays, "repeats": repeats, "traversal": "wide8", "rows": rows}
 
@@ -145,10 +159,11 @@ def main(argv=None) -> int:
         return 0
     rows = [[r["mesh"], r["triangles"], r["builder"], f"{r['build_ms']:.1f}",
              "-" if r["mitsuba_build_ms"] is None else f"{r['mitsuba_build_ms']:.1f}", f"{r['refs_per_tri']:.3f}",
-             f"{r['box_tests']:.2f}", f"{r['tri_tests']:.2f}", f"{r['mrays_s']:.2f}", f"{r['time_ratio']:.3f}"]
+             f"{r['box_tests']:.2f}", f"{r['tri_tests']:.2f}", f"{r['mrays_s']:.2f}", f"{r['time_ratio']:.3f}",
+             f"{r['refit_cost_ratio']:.2f}"]
             for r in out["rows"]]
     print(format_table(["mesh", "triangles", "builder", "build ms", "Mitsuba build ms", "refs/tri", "box tests/ray",
-                        "tri tests/ray", "Mrays/s", "time / sah"], rows,
+                        "tri tests/ray", "Mrays/s", "time / sah", "SAH cost refitted / built"], rows,
                        f"{a.rays:,} article rays, wide8, medians of {a.repeats}, builders interleaved; same hits"))
     return 0
 
