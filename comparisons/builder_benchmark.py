@@ -11,9 +11,9 @@ quality Mitsuba asks for) beside them.
 Per mesh and builder: build milliseconds (median of the repeats), triangle references in the
 leaves (per triangle), box and triangle tests per ray (counting mode), the wide8 traversal's
 Mrays/s on the article's rays (median, builders interleaved), and what a refit in place (the same
-positions) does to the tree's SAH cost: a refitted leaf bounds its triangles whole, so a spatial
-split's clipping is lost. Every tree's hits are compared with the first builder's: spatial splits
-change the tree, never a hit.
+positions) does to the tree's SAH cost (a refitted sbvh leaf bounds the part of each cut triangle
+inside the region its splits cut it to, so the splits' gain survives a refit). Every tree's hits
+are compared with the first builder's: spatial splits change the tree, never a hit.
 """
 from __future__ import annotations
 

@@ -19,8 +19,9 @@ def test_rows_compare_the_builders_on_every_mesh(capsys):
     sah, sbvh = rows[("bunny_slivers", "sah")], rows[("bunny_slivers", "sbvh")]
     assert sah["refs_per_tri"] == 1.0 and 1.0 < sbvh["refs_per_tri"] <= 1.3
     assert sbvh["box_tests"] < sah["box_tests"]
-    # A refit in place keeps a sah tree's cost; the slivers' split parts become whole again.
-    assert sah["refit_cost_ratio"] == pytest.approx(1.0, abs=1e-6) and sbvh["refit_cost_ratio"] > 1.5
+    # A refit in place keeps either tree's cost: the split parts are clipped to their regions again.
+    assert sah["refit_cost_ratio"] == pytest.approx(1.0, abs=1e-6)
+    assert sbvh["refit_cost_ratio"] == pytest.approx(1.0, abs=0.01)
     builder_benchmark.main(["--meshes", "ico", "--rays", "2000", "--repeats", "1", "--no-mitsuba", "--json"])
     printed = json.loads(capsys.readouterr().out)
     assert [r["builder"] for r in printed["rows"]] == list(builder_benchmark.BUILDERS)

@@ -45,10 +45,26 @@ def test_a_tree_with_spatial_splits_finds_the_brute_force_hits(slivers, traversa
     np.testing.assert_array_equal(anyhit.hit, ref.hit)
 
 
-def test_a_refitted_tree_with_spatial_splits_finds_the_new_hits(slivers):
+@pytest.mark.parametrize("move", [0.002, 0.05])  # the bunny is about 0.15 across
+def test_a_refitted_tree_with_spatial_splits_finds_the_new_hits(slivers, move):
     v, f, o, d, _, _ = slivers
     bvh = bbh.BBH(v, f, builder="sbvh")
-    moved = (v + np.random.default_rng(5).normal(size=v.shape) * 0.002).astype(np.float32)
+    moved = (v + np.random.default_rng(5).normal(size=v.shape) * move).astype(np.float32)
     bvh.refit(moved)
-    check_tree(bvh)  # the refitted leaves bound their whole triangles: still covering
+    check_tree(bvh)  # each triangle's parts, clipped to its references' regions, still cover it
     assert_same_closest_hits(bvh.trace(o, d, traversal="wide8"), bbh.brute_force(moved, f, o, d), "slivers/sbvh/refit")
+
+
+def test_a_refit_in_place_keeps_the_split_parts_tight(slivers):
+    v, f = slivers[:2]
+    bvh = bbh.BBH(v, f, builder="sbvh")
+    o, d = slivers[2:4]
+    before = bvh.trace(o, d, traversal="wide8", counters=True)
+    built = bvh.sah_cost("wide8")
+    bvh.refit(v)
+    after = bvh.trace(o, d, traversal="wide8", counters=True)
+    # The cut references are clipped to their regions again, not bounded whole (which cost 7x).
+    assert bvh.sah_cost("wide8") == pytest.approx(built, rel=0.01)
+    assert after.box_tests.mean() <= before.box_tests.mean() * 1.01
+    np.testing.assert_array_equal(after.t, before.t)
+    np.testing.assert_array_equal(after.prim, before.prim)

@@ -36,6 +36,14 @@ struct PrimRef {
     int32_t index;
 };
 
+// sbvh's reference: the half-spaces of the spatial splits that cut it, kept apart from PrimRef
+// so that the other builders move their references at their own size (the region made the
+// 2.2M-triangle sah build 11 % slower).
+struct SpatialRef : PrimRef {
+    Box region = kAllSpace;
+    bool cut = false;  // whether a split did
+};
+
 // The input triangles, for the spatial splits' clipping.
 struct TriangleSource {
     const float* vertices;
@@ -45,24 +53,6 @@ struct TriangleSource {
         return Vec3{p[0], p[1], p[2]};
     }
 };
-
-bool is_empty(const Box& b) { return !(b.lo.x <= b.hi.x && b.lo.y <= b.hi.y && b.lo.z <= b.hi.z); }
-
-Box intersection(const Box& a, const Box& b) { return Box{vmax(a.lo, b.lo), vmin(a.hi, b.hi)}; }
-
-// Grows b by a point known in double: each coordinate rounded outwards to float.
-void grow_outwards(Box& b, const double p[3]) {
-    Vec3 lo, hi;
-    for (int a = 0; a < 3; ++a) {
-        float x = float(p[a]);
-        const float down = double(x) > p[a] ? std::nextafter(x, -kInf) : x;
-        const float up = double(x) < p[a] ? std::nextafter(x, kInf) : x;
-        (a == 0 ? lo.x : a == 1 ? lo.y : lo.z) = down;
-        (a == 0 ? hi.x : a == 1 ? hi.y : hi.z) = up;
-    }
-    b.grow(lo);
-    b.grow(hi);
-}
 
 // Subtrees at least this large get their own thread while threads are left.
 constexpr size_t kParallelMin = 4096;
@@ -131,10 +121,13 @@ struct BinSweep {
     }
 };
 
+template <class Ref>
 class Builder {
+    static constexpr bool kSpatial = std::is_same_v<Ref, SpatialRef>;
+
 public:
     // tasks: how many subtree builds may run at once below this builder (1: sequential).
-    Builder(std::vector<PrimRef>& refs, const BuildParams& p, const TriangleSource& tris, double root_area,
+    Builder(std::vector<Ref>& refs, const BuildParams& p, const TriangleSource& tris, double root_area,
             BuiltTree& out, int tasks = 1)
         : refs_(refs), p_(p), tris_(tris), root_area_(root_area), out_(out), tasks_(tasks) {}
 
@@ -157,6 +150,9 @@ public:
             Node& leaf = out_.nodes[index];
             leaf = Node{box, -1, parent, 0, uint32_t(out_.prim_ids.size()), uint32_t(count), 0};
             for (size_t k = begin; k < end; ++k) out_.prim_ids.push_back(refs_[k].index);
+            if constexpr (kSpatial)
+                for (size_t k = begin; k < end; ++k)
+                    if (refs_[k].cut) out_.clip.add(uint32_t(leaf.first + (k - begin)), refs_[k].region);
             leaf.skip = index + 1;
             ++out_.leaf_count;
             return index;
@@ -164,7 +160,7 @@ public:
         int32_t right;
         if (spatial.axis >= 0) {
             axis = uint32_t(spatial.axis);
-            right = build_spatial_children(begin, end, depth, index, budget, spatial);
+            if constexpr (kSpatial) right = build_spatial_children(begin, end, depth, index, budget, spatial);
         } else {
             const size_t left_budget = share(budget, mid - begin, count);
             right = build_children(refs_, begin, mid, refs_, mid, end, depth, index, left_budget, budget - left_budget);
@@ -181,7 +177,7 @@ private:
 
     // Builds the left child over left[lb, le) (appended next) and the right one over
     // right[rb, re); returns the right child's index.
-    int32_t build_children(std::vector<PrimRef>& left, size_t lb, size_t le, std::vector<PrimRef>& right, size_t rb,
+    int32_t build_children(std::vector<Ref>& left, size_t lb, size_t le, std::vector<Ref>& right, size_t rb,
                            size_t re, uint32_t depth, int32_t index, size_t left_budget, size_t right_budget) {
         if (tasks_ > 1 && le - lb >= kParallelMin && re - rb >= kParallelMin) {
             // The two subtrees touch disjoint references: the right one is built on another
@@ -213,6 +209,7 @@ private:
             out_.nodes.push_back(n);
         }
         out_.prim_ids.insert(out_.prim_ids.end(), sub.prim_ids.begin(), sub.prim_ids.end());
+        out_.clip.append(sub.clip, prim_base);
         out_.depth = std::max(out_.depth, sub.depth);
         out_.leaf_count += sub.leaf_count;
         return node_base;
@@ -234,7 +231,7 @@ private:
     void split_at_median(size_t begin, size_t end, uint32_t axis, size_t& mid) {
         mid = begin + (end - begin) / 2;
         std::nth_element(refs_.begin() + begin, refs_.begin() + mid, refs_.begin() + end,
-                         [axis](const PrimRef& a, const PrimRef& b) { return a.centroid[axis] < b.centroid[axis]; });
+                         [axis](const Ref& a, const Ref& b) { return a.centroid[axis] < b.centroid[axis]; });
     }
 
     bool choose_sah_split(size_t begin, size_t end, const Box& box, size_t budget, size_t& mid, uint32_t& axis,
@@ -254,9 +251,10 @@ private:
             return true;
         }
         double best_cost = object.cost;
-        if (p_.builder == BuilderKind::Sbvh && budget > 0 && count > kSpatialMinRefs) {
+        if constexpr (kSpatial) {
             const Box overlap = intersection(object.left, object.right);
-            if (!is_empty(overlap) && half_area(overlap) > kSpatialOverlap * root_area_) {
+            if (budget > 0 && count > kSpatialMinRefs && !is_empty(overlap) &&
+                half_area(overlap) > kSpatialOverlap * root_area_) {
                 SpatialSplit s = find_spatial_split(begin, end, box);
                 if (s.axis >= 0 && s.cost < best_cost && s.left_count + s.right_count - count <= budget) {
                     best_cost = s.cost;
@@ -274,7 +272,7 @@ private:
         const uint32_t bins = std::max<uint32_t>(2, p_.sah_bins);
         const double scale = double(bins) / (double(cbox.hi[axis]) - double(cbox.lo[axis]));
         const double lo = cbox.lo[axis];
-        auto it = std::partition(refs_.begin() + begin, refs_.begin() + end, [&](const PrimRef& r) {
+        auto it = std::partition(refs_.begin() + begin, refs_.begin() + end, [&](const Ref& r) {
             return bin_of(r.centroid[axis], lo, scale, bins) <= object.bin;
         });
         mid = size_t(it - refs_.begin());
@@ -346,9 +344,8 @@ private:
                 grow(right, x);
             }
         }
-        auto set = [](Vec3& p, int a, float value) { (a == 0 ? p.x : a == 1 ? p.y : p.z) = value; };
-        if (!is_empty(left)) set(left.hi, axis, std::min(left.hi[axis], pos));
-        if (!is_empty(right)) set(right.lo, axis, std::max(right.lo[axis], pos));
+        if (!is_empty(left)) set_axis(left.hi, axis, std::min(left.hi[axis], pos));
+        if (!is_empty(right)) set_axis(right.lo, axis, std::max(right.lo[axis], pos));
         left = intersection(left, piece);
         right = intersection(right, piece);
     }
@@ -398,13 +395,13 @@ private:
     int32_t build_spatial_children(size_t begin, size_t end, uint32_t depth, int32_t index, size_t budget,
                                    const SpatialSplit& s) {
         const size_t count = end - begin;
-        std::vector<PrimRef> left, right;
+        std::vector<Ref> left, right;
         left.reserve(s.left_count);
         right.reserve(s.right_count);
         const double al = half_area(s.left), ar = half_area(s.right);
         const double nl = double(s.left_count), nr = double(s.right_count);
         for (size_t k = begin; k < end; ++k) {
-            const PrimRef& r = refs_[k];
+            const Ref& r = refs_[k];
             if (r.box.hi[s.axis] <= s.pos) { left.push_back(r); continue; }
             if (r.box.lo[s.axis] >= s.pos) { right.push_back(r); continue; }
             Box l, rr;
@@ -423,8 +420,11 @@ private:
             } else if (to_right < split_cost || !budget_left) {
                 right.push_back(r);
             } else {
-                left.push_back(PrimRef{l, (l.lo + l.hi) * 0.5f, r.index});
-                right.push_back(PrimRef{rr, (rr.lo + rr.hi) * 0.5f, r.index});
+                Box left_region = r.region, right_region = r.region;
+                set_axis(left_region.hi, s.axis, std::min(left_region.hi[s.axis], s.pos));
+                set_axis(right_region.lo, s.axis, std::max(right_region.lo[s.axis], s.pos));
+                left.push_back(SpatialRef{{l, (l.lo + l.hi) * 0.5f, r.index}, left_region, true});
+                right.push_back(SpatialRef{{rr, (rr.lo + rr.hi) * 0.5f, r.index}, right_region, true});
             }
         }
         if (left.empty() || right.empty()) {  // a degenerate plane: halve by index
@@ -445,13 +445,47 @@ private:
         return std::min(b, bins - 1);
     }
 
-    std::vector<PrimRef>& refs_;
+    std::vector<Ref>& refs_;
     const BuildParams& p_;
     const TriangleSource& tris_;
     double root_area_;
     BuiltTree& out_;
     int tasks_;
 };
+
+}  // namespace
+
+Box clipped_triangle_box(const Vec3 p[3], const Box& region) {
+    constexpr int kMaxVertices = 3 + 6;  // each plane adds at most one vertex
+    double poly[kMaxVertices][3], next[kMaxVertices][3];
+    int n = 3;
+    for (int c = 0; c < 3; ++c) { poly[c][0] = p[c].x; poly[c][1] = p[c].y; poly[c][2] = p[c].z; }
+    for (int a = 0; a < 3 && n > 0; ++a)
+        for (int side = 0; side < 2 && n > 0; ++side) {
+            const float plane = side ? region.hi[a] : region.lo[a];
+            if (!std::isfinite(plane)) continue;
+            auto inside = [&](const double* v) { return side ? v[a] <= plane : v[a] >= plane; };
+            int m = 0;
+            for (int i = 0; i < n; ++i) {
+                const double* u = poly[i];
+                const double* v = poly[(i + 1) % n];
+                if (inside(u)) { for (int k = 0; k < 3; ++k) next[m][k] = u[k]; ++m; }
+                if (inside(u) != inside(v)) {
+                    const double t = (double(plane) - u[a]) / (v[a] - u[a]);
+                    for (int k = 0; k < 3; ++k) next[m][k] = u[k] + (v[k] - u[k]) * t;
+                    next[m][a] = plane;
+                    ++m;
+                }
+            }
+            n = m;
+            for (int i = 0; i < n; ++i) for (int k = 0; k < 3; ++k) poly[i][k] = next[i][k];
+        }
+    Box b;
+    for (int i = 0; i < n; ++i) grow_outwards(b, poly[i]);
+    return n ? intersection(b, region) : Box{};
+}
+
+namespace {
 
 void scale_tree(BuiltTree& t, const TreeFrame& frame) {
     const float s = float(std::ldexp(1.0, frame.exp));
@@ -476,6 +510,35 @@ int build_threads(const BuildParams& p) {
     return hardware_threads();
 }
 
+// The tree over the triangles, with references of type Ref (the sbvh builder's carry regions).
+template <class Ref>
+void build_over(const TriangleSource& tris, size_t face_count, const BuildParams& params, BuiltTree& out) {
+    std::vector<Ref> refs(face_count);
+    for (size_t f = 0; f < face_count; ++f) {
+        Box b;
+        for (int c = 0; c < 3; ++c) b.grow(tris.vertex(int32_t(f), c));
+        refs[f].box = b;
+        refs[f].centroid = (b.lo + b.hi) * 0.5f;
+        refs[f].index = int32_t(f);
+    }
+    // From the boxes in input order, as brute_force does for the same triangles.
+    const TreeFrame frame = tree_frame(face_count, [&](size_t f) { return refs[f].box; });
+    Box root;
+    for (const Ref& r : refs) root.grow(r.box);
+    const size_t budget = params.builder == BuilderKind::Sbvh
+                              ? size_t(double(std::max(params.split_budget, 0.0f)) * double(face_count)) : 0;
+    out.nodes.reserve(2 * face_count);
+    out.prim_ids.reserve(face_count + budget);
+    Builder<Ref>(refs, params, tris, half_area(root), out, build_threads(params)).build(0, face_count, 0, -1, budget);
+    out.verts.resize(3 * out.prim_ids.size());
+    for (size_t k = 0; k < out.prim_ids.size(); ++k) {
+        const int32_t f = out.prim_ids[k];
+        for (int c = 0; c < 3; ++c) out.verts[3 * k + c] = tris.vertex(f, c);
+    }
+    // Built in world space (the structure does not depend on the scale), then stored scaled.
+    scale_tree(out, frame);
+}
+
 }  // namespace
 
 BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* faces, size_t face_count,
@@ -484,35 +547,14 @@ BuiltTree build_tree(const float* vertices, size_t vertex_count, const int32_t* 
     if (params.max_depth < 1 || params.max_depth > kMaxDepth)
         throw std::invalid_argument("max_depth must be between 1 and " + std::to_string(kMaxDepth));
     (void)vertex_count;
-    std::vector<PrimRef> refs(face_count);
-    for (size_t f = 0; f < face_count; ++f) {
-        Box b;
-        for (int c = 0; c < 3; ++c) {
-            const float* p = vertices + 3 * size_t(faces[3 * f + c]);
-            b.grow(Vec3{p[0], p[1], p[2]});
-        }
-        refs[f] = PrimRef{b, (b.lo + b.hi) * 0.5f, int32_t(f)};
-    }
     BuiltTree out;
     out.face_count = uint32_t(face_count);
     if (face_count == 0) return out;  // no nodes: every ray misses
-    // From the boxes in input order, as brute_force does for the same triangles.
-    const TreeFrame frame = tree_frame(face_count, [&](size_t f) { return refs[f].box; });
-    Box root;
-    for (const PrimRef& r : refs) root.grow(r.box);
-    const size_t budget = params.builder == BuilderKind::Sbvh
-                              ? size_t(double(std::max(params.split_budget, 0.0f)) * double(face_count)) : 0;
-    out.nodes.reserve(2 * face_count);
-    out.prim_ids.reserve(face_count + budget);
     const TriangleSource tris{vertices, faces};
-    Builder(refs, params, tris, half_area(root), out, build_threads(params)).build(0, face_count, 0, -1, budget);
-    out.verts.resize(3 * out.prim_ids.size());
-    for (size_t k = 0; k < out.prim_ids.size(); ++k) {
-        const int32_t f = out.prim_ids[k];
-        for (int c = 0; c < 3; ++c) out.verts[3 * k + c] = tris.vertex(f, c);
-    }
-    // Built in world space (the structure does not depend on the scale), then stored scaled.
-    scale_tree(out, frame);
+    if (params.builder == BuilderKind::Sbvh)
+        build_over<SpatialRef>(tris, face_count, params, out);
+    else
+        build_over<PrimRef>(tris, face_count, params, out);
     return out;
 }
 

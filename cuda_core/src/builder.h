@@ -33,12 +33,43 @@ struct BuildParams {
                                       // is the same whatever the count
 };
 
+// Regions of the references a spatial split cut (BuiltTree::clip, the wide layouts' lane_clip),
+// by reference index, added in increasing order; the rest span all of space. Sparse: most
+// references are never cut (the bunny's sbvh tree: 1 %).
+struct ClipRegions {
+    std::vector<uint32_t> at;  // sorted
+    std::vector<Box> region;
+    bool empty() const { return at.empty(); }
+    size_t bytes() const { return at.size() * (sizeof(uint32_t) + sizeof(Box)); }
+    void add(uint32_t i, const Box& r) {
+        at.push_back(i);
+        region.push_back(r);
+    }
+    // Appends other's entries with their indices shifted by `base` (all above this one's).
+    void append(const ClipRegions& other, uint32_t base) {
+        for (size_t k = 0; k < other.at.size(); ++k) add(other.at[k] + base, other.region[k]);
+    }
+    // Reference i's region, or null where it spans all of space.
+    const Box* find(uint32_t i) const {
+        const auto it = std::lower_bound(at.begin(), at.end(), i);
+        return it != at.end() && *it == i ? &region[size_t(it - at.begin())] : nullptr;
+    }
+    void clear() {
+        std::vector<uint32_t>().swap(at);
+        std::vector<Box>().swap(region);
+    }
+};
+
 struct BuiltTree {
     std::vector<Node> nodes;
     std::vector<Vec3> verts;       // 3 per triangle, leaf order
     std::vector<int32_t> prim_ids; // leaf order -> input triangle index (sbvh: a triangle may appear
                                    // in several leaves)
     uint32_t face_count = 0;       // input triangles
+    // sbvh: the references that spatial splits cut, by position in prim_ids, with the region each
+    // was cut to (world units), so that a refit bounds the moved triangle's part inside it
+    // (refit.cpp); the others span all of space. Empty for the other builders.
+    ClipRegions clip;
     uint32_t depth = 0;            // levels (a lone leaf: 1)
     uint32_t leaf_count = 0;
     // Boxes and verts are stored times 2^frame_exp (tree_frame below: chosen from the mesh's
@@ -54,6 +85,29 @@ struct BuiltTree {
         return v;
     }
 };
+
+// Box helpers of the builders and the refit.
+constexpr Box kAllSpace{{-kInf, -kInf, -kInf}, {kInf, kInf, kInf}};
+inline bool is_empty(const Box& b) { return !(b.lo.x <= b.hi.x && b.lo.y <= b.hi.y && b.lo.z <= b.hi.z); }
+inline Box intersection(const Box& a, const Box& b) { return Box{vmax(a.lo, b.lo), vmin(a.hi, b.hi)}; }
+inline void set_axis(Vec3& p, int a, float value) { (a == 0 ? p.x : a == 1 ? p.y : p.z) = value; }
+
+// Grows b by a point known in double: each coordinate rounded outwards to float.
+inline void grow_outwards(Box& b, const double p[3]) {
+    Vec3 lo, hi;
+    for (int a = 0; a < 3; ++a) {
+        const float x = float(p[a]);
+        set_axis(lo, a, double(x) > p[a] ? std::nextafter(x, -kInf) : x);
+        set_axis(hi, a, double(x) < p[a] ? std::nextafter(x, kInf) : x);
+    }
+    b.grow(lo);
+    b.grow(hi);
+}
+
+// The box of the part of triangle p[0..2] inside `region` (Sutherland-Hodgman against its finite
+// planes, in double, the crossings rounded outwards, then cut to the region): empty where the
+// triangle lies outside. A refit's box of an sbvh reference (refit.cpp).
+Box clipped_triangle_box(const Vec3 p[3], const Box& region);
 
 // A box as the tree stores it: its triangles' box in the frame, each face moved outward to the
 // next float. Fast mode's slab test takes a ray whose direction component is exactly 0 as

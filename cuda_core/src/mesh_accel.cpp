@@ -93,6 +93,7 @@ struct MeshAccel::Impl {
             std::vector<Node>().swap(t.nodes);
             std::vector<Vec3>().swap(t.verts);
             std::vector<int32_t>().swap(t.prim_ids);
+            t.clip.clear();
         }
         layouts = std::move(fresh);
         face_count = count;

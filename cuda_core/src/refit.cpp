@@ -13,6 +13,18 @@ Vec3 stored_vertex(const float* vertices, const int32_t* faces, int32_t f, int c
     return vertex(vertices, faces[3 * size_t(f) + size_t(c)]) * scale;
 }
 
+// A region in world units (BuiltTree::clip) in the frame: a power of two, exact.
+Box region_in_frame(const Box& region, float scale) { return Box{region.lo * scale, region.hi * scale}; }
+
+// The box of reference p[0..2] (in the frame): the whole triangle's, or an sbvh reference's part
+// inside its region (clip: null where the tree has no regions).
+Box reference_box(const Vec3 p[3], const Box* clip, float scale) {
+    if (clip) return clipped_triangle_box(p, region_in_frame(*clip, scale));
+    Box b;
+    for (int c = 0; c < 3; ++c) b.grow(p[c]);
+    return b;
+}
+
 void refit_binary(BuiltTree& t, const float* vertices, const int32_t* faces, float scale) {
     if (t.nodes.empty() || t.verts.empty()) return;  // a shape's wide layout dropped these
     for (size_t k = 0; k < t.prim_ids.size(); ++k)
@@ -22,7 +34,7 @@ void refit_binary(BuiltTree& t, const float* vertices, const int32_t* faces, flo
         Box b;
         if (n.is_leaf()) {
             for (size_t k = n.first; k < size_t(n.first) + n.count; ++k)
-                for (int c = 0; c < 3; ++c) b.grow(t.verts[3 * k + size_t(c)]);
+                b.grow(reference_box(&t.verts[3 * k], t.clip.find(uint32_t(k)), scale));
             b = stored_box(b);  // as scale_tree stores a built leaf's box
         } else {
             b = t.nodes[i + 1].box;
@@ -44,12 +56,16 @@ void refit_blocks(std::vector<TriBlock>& blocks, const float* vertices, const in
 }
 
 // A leaf's triangles fill its blocks lane by lane (wide_builder.cpp's emit_leaf).
-Box leaf_box(const std::vector<TriBlock>& blocks, int32_t first, uint32_t tris) {
+Box leaf_box(const std::vector<TriBlock>& blocks, const ClipRegions& lane_clip, int32_t first, uint32_t tris,
+             float scale) {
     Box b;
     for (uint32_t j = 0; j < tris; ++j) {
-        const TriBlock& block = blocks[size_t(first) + j / kWideWidth];
+        const size_t block = size_t(first) + j / kWideWidth;
         const int lane = int(j % kWideWidth);
-        for (int v = 0; v < 3; ++v) b.grow(Vec3{block.p[v][0][lane], block.p[v][1][lane], block.p[v][2][lane]});
+        const TriBlock& tb = blocks[block];
+        Vec3 p[3];
+        for (int v = 0; v < 3; ++v) p[v] = Vec3{tb.p[v][0][lane], tb.p[v][1][lane], tb.p[v][2][lane]};
+        b.grow(reference_box(p, lane_clip.find(uint32_t(block * kWideWidth + size_t(lane))), scale));
     }
     return stored_box(b);
 }
@@ -68,12 +84,13 @@ Box node_box(const NodeT& n) {
 // Wide nodes are emitted before their children (wide_builder.cpp), so a reverse sweep sees
 // every child's new box before its parent needs it. Empty slots keep their never-hit boxes.
 template <class NodeT, int Width>
-void refit_wide_nodes(std::vector<NodeT>& nodes, const std::vector<TriBlock>& blocks) {
+void refit_wide_nodes(std::vector<NodeT>& nodes, const std::vector<TriBlock>& blocks, const ClipRegions& lane_clip,
+                      float scale) {
     for (size_t i = nodes.size(); i-- > 0;) {
         NodeT& n = nodes[i];
         for (int k = 0; k < Width; ++k) {
             if (n.child[k] < 0) continue;
-            const Box b = n.leaf_tris[k] ? leaf_box(blocks, n.child[k], n.leaf_tris[k])
+            const Box b = n.leaf_tris[k] ? leaf_box(blocks, lane_clip, n.child[k], n.leaf_tris[k], scale)
                                          : node_box<NodeT, Width>(nodes[size_t(n.child[k])]);
             for (int a = 0; a < 3; ++a) { n.lo[a][k] = b.lo[a]; n.hi[a][k] = b.hi[a]; }
         }
@@ -124,11 +141,12 @@ void refit_layouts(TreeLayouts& layouts, const float* vertices, const int32_t* f
     refit_binary(t, vertices, faces, scale);
     if (layouts.wide_built) {
         refit_blocks(layouts.wide.blocks, vertices, faces, scale);
-        refit_wide_nodes<WideNode, kWideWidth>(layouts.wide.nodes, layouts.wide.blocks);
+        refit_wide_nodes<WideNode, kWideWidth>(layouts.wide.nodes, layouts.wide.blocks, layouts.wide.lane_clip, scale);
     }
     if (layouts.wide8_built) {
         refit_blocks(layouts.wide8.blocks, vertices, faces, scale);
-        refit_wide_nodes<Node8, kWide8Width>(layouts.wide8.nodes, layouts.wide8.blocks);
+        refit_wide_nodes<Node8, kWide8Width>(layouts.wide8.nodes, layouts.wide8.blocks, layouts.wide8.lane_clip,
+                                             scale);
         layouts.share_small_leaves();
     }
 }

@@ -14,7 +14,8 @@ double timed(F&& f) {
 }
 
 size_t binary_bytes(const BuiltTree& t) {
-    return t.nodes.size() * sizeof(Node) + t.verts.size() * sizeof(Vec3) + t.prim_ids.size() * sizeof(int32_t);
+    return t.nodes.size() * sizeof(Node) + t.verts.size() * sizeof(Vec3) + t.prim_ids.size() * sizeof(int32_t) +
+           t.clip.bytes();
 }
 
 }  // namespace

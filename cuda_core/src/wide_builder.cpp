@@ -145,6 +145,8 @@ private:
                     b.p[v][0][k] = p.x; b.p[v][1][k] = p.y; b.p[v][2][k] = p.z;
                 }
                 b.prim[k] = used ? bin_.prim_ids[t] : -1;
+                if (const Box* region = used ? bin_.clip.find(t) : nullptr)
+                    out_.lane_clip.add(uint32_t(out_.blocks.size() * kBlockWidth + size_t(k)), *region);
             }
             out_.blocks.push_back(b);
         }

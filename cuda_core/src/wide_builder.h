@@ -10,7 +10,10 @@ namespace bbh {
 struct WideTree {
     std::vector<WideNode> nodes;
     std::vector<TriBlock> blocks;
-    size_t memory_bytes() const { return nodes.size() * sizeof(WideNode) + blocks.size() * sizeof(TriBlock); }
+    ClipRegions lane_clip;  // sbvh: BuiltTree::clip by block lane (block * 4 + lane)
+    size_t memory_bytes() const {
+        return nodes.size() * sizeof(WideNode) + blocks.size() * sizeof(TriBlock) + lane_clip.bytes();
+    }
 };
 
 WideTree collapse_to_wide(const BuiltTree& tree);
@@ -19,7 +22,10 @@ WideTree collapse_to_wide(const BuiltTree& tree);
 struct Wide8Tree {
     std::vector<Node8> nodes;
     std::vector<TriBlock> blocks;
-    size_t memory_bytes() const { return nodes.size() * sizeof(Node8) + blocks.size() * sizeof(TriBlock); }
+    ClipRegions lane_clip;  // as WideTree's
+    size_t memory_bytes() const {
+        return nodes.size() * sizeof(Node8) + blocks.size() * sizeof(TriBlock) + lane_clip.bytes();
+    }
 };
 
 Wide8Tree collapse_to_wide8(const BuiltTree& tree);

@@ -82,9 +82,8 @@ class BBH:
         layout built so far. Returns its seconds. Hits are exact for the new positions, but a
         tree refitted far from the positions it was built for traces slower: compare
         sah_cost() before and after, and build a new BBH when it has grown much. An 'sbvh'
-        tree's leaves then bound whole triangles (a part's clipping does not survive a move):
-        over long triangles its cost can grow several times even without a move (the bunny
-        crossed by slivers: 7x), where a 'sah' tree's stays the same."""
+        tree's leaves bound the part of each triangle a spatial split cut inside the region of
+        that split's planes, so a refit to the same positions keeps its cost."""
         shape = np.shape(vertices)
         if shape != self.vertices.shape:
             raise ValueError(f"refit needs the same vertex count: the tree was built over {len(self.vertices)} "
