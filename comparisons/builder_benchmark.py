@@ -79,14 +79,13 @@ def mitsuba_build_seconds(vertices, faces, repeats: int) -> float:
 
 
 def refit_cost_growth(tree: bbh.BBH) -> float:
-    """The tree's wide8 SAH cost after a refit to its own positions, over its cost as built (on a
-    copy: the tree itself is left as built)."""
-    copy = bbh.BBH(tree.vertices, tree.faces, builder=tree.builder)
+    """The tree's wide8 SAH cost after a refit to its own positions, over its cost before (the
+    tree is refitted in place: its hits stay those of the same positions)."""
     o, d = bbh.article_rays(tree.vertices, 1)
-    copy.trace(o, d, traversal="wide8")  # builds the wide8 layout, which sah_cost reads
-    built = copy.sah_cost("wide8")
-    copy.refit(tree.vertices)
-    return copy.sah_cost("wide8") / built
+    tree.trace(o, d, traversal="wide8")  # builds the wide8 layout, which sah_cost reads
+    built = tree.sah_cost("wide8")
+    tree.refit(tree.vertices)
+    return tree.sah_cost("wide8") / built
 
 
 def run(meshes=MESHES, builders=BUILDERS, rays: int = 1_000_000, repeats: int = 5, mitsuba: bool = True,

@@ -310,38 +310,25 @@ private:
         return float(lo + extent * double(b) / double(bins));
     }
 
-    // The boxes of the parts of triangle `index` (within `piece`) on either side of the plane
-    // x[axis] = pos: its vertices on each side and its edges' crossings of the plane, cut to
-    // the plane and to `piece`. Either may come out empty where the triangle's part inside
-    // `piece` lies on one side. Exact = true (the pieces the tree keeps): the crossings are
-    // computed in double and rounded outwards, so a box holds all of its part; false (the
-    // binning's estimates): in float.
-    template <bool Exact>
-    void split_reference(int32_t index, const Box& piece, int axis, float pos, Box& left, Box& right) const {
-        using Real = std::conditional_t<Exact, double, float>;
+    // The binning's estimate of the boxes of the parts of triangle `index` (within `piece`) on
+    // either side of the plane x[axis] = pos, in float: its vertices on each side and its edges'
+    // crossings of the plane, cut to the plane and to `piece`. Either may come out empty where
+    // the triangle's part inside `piece` lies on one side. The pieces the tree keeps are
+    // clipped exactly instead (clipped_triangle_box, as the refit does).
+    void split_estimate(int32_t index, const Box& piece, int axis, float pos, Box& left, Box& right) const {
         left = Box{};
         right = Box{};
-        Real v[3][3];
-        for (int c = 0; c < 3; ++c) {
-            const Vec3 p = tris_.vertex(index, c);
-            v[c][0] = p.x; v[c][1] = p.y; v[c][2] = p.z;
-        }
-        auto grow = [](Box& b, const Real* p) {
-            if constexpr (Exact) grow_outwards(b, p);
-            else b.grow(Vec3{p[0], p[1], p[2]});
-        };
+        Vec3 v[3];
+        for (int c = 0; c < 3; ++c) v[c] = tris_.vertex(index, c);
         for (int e = 0; e < 3; ++e) {
-            const Real* p = v[e];
-            const Real* q = v[(e + 1) % 3];
-            if (p[axis] <= pos) grow(left, p);
-            if (p[axis] >= pos) grow(right, p);
+            const Vec3 p = v[e], q = v[(e + 1) % 3];
+            if (p[axis] <= pos) left.grow(p);
+            if (p[axis] >= pos) right.grow(p);
             if ((p[axis] < pos && q[axis] > pos) || (p[axis] > pos && q[axis] < pos)) {
-                const Real t = (Real(pos) - p[axis]) / (q[axis] - p[axis]);
-                Real x[3];
-                for (int a = 0; a < 3; ++a) x[a] = p[a] + (q[a] - p[a]) * t;
-                x[axis] = pos;
-                grow(left, x);
-                grow(right, x);
+                Vec3 x = p + (q - p) * ((pos - p[axis]) / (q[axis] - p[axis]));
+                set_axis(x, axis, pos);
+                left.grow(x);
+                right.grow(x);
             }
         }
         if (!is_empty(left)) set_axis(left.hi, axis, std::min(left.hi[axis], pos));
@@ -372,7 +359,7 @@ private:
                 Box piece = r.box;
                 for (uint32_t b = first; b < last; ++b) {
                     Box l, rest;
-                    split_reference<false>(r.index, piece, a, plane(lo, extent, b + 1, bins), l, rest);
+                    split_estimate(r.index, piece, a, plane(lo, extent, b + 1, bins), l, rest);
                     if (!is_empty(l)) bin_box[b].grow(l);
                     piece = rest;
                     if (is_empty(piece)) break;
@@ -404,8 +391,15 @@ private:
             const Ref& r = refs_[k];
             if (r.box.hi[s.axis] <= s.pos) { left.push_back(r); continue; }
             if (r.box.lo[s.axis] >= s.pos) { right.push_back(r); continue; }
-            Box l, rr;
-            split_reference<true>(r.index, r.box, s.axis, s.pos, l, rr);
+            // The two parts: the triangle clipped to the reference's region narrowed by the
+            // plane (exactly, rounded outwards: a box holds all of its part), within its box.
+            Box left_region = r.region, right_region = r.region;
+            set_axis(left_region.hi, s.axis, std::min(left_region.hi[s.axis], s.pos));
+            set_axis(right_region.lo, s.axis, std::max(right_region.lo[s.axis], s.pos));
+            Vec3 tri[3];
+            for (int c = 0; c < 3; ++c) tri[c] = tris_.vertex(r.index, c);
+            const Box l = intersection(clipped_triangle_box(tri, left_region), r.box);
+            const Box rr = intersection(clipped_triangle_box(tri, right_region), r.box);
             if (is_empty(rr)) { left.push_back(r); continue; }
             if (is_empty(l)) { right.push_back(r); continue; }
             Box whole_left = s.left, whole_right = s.right;
@@ -420,9 +414,6 @@ private:
             } else if (to_right < split_cost || !budget_left) {
                 right.push_back(r);
             } else {
-                Box left_region = r.region, right_region = r.region;
-                set_axis(left_region.hi, s.axis, std::min(left_region.hi[s.axis], s.pos));
-                set_axis(right_region.lo, s.axis, std::max(right_region.lo[s.axis], s.pos));
                 left.push_back(SpatialRef{{l, (l.lo + l.hi) * 0.5f, r.index}, left_region, true});
                 right.push_back(SpatialRef{{rr, (rr.lo + rr.hi) * 0.5f, r.index}, right_region, true});
             }

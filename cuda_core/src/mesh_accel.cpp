@@ -72,7 +72,6 @@ double seconds_since(std::chrono::steady_clock::time_point start) {
 struct MeshAccel::Impl {
     TreeLayouts layouts;
     size_t node_count = 0;  // of the binary tree, before a wide layout replaced it
-    size_t face_count = 0;
     BBHView view;
     TraceOptions options;
     BuildParams build_params;
@@ -96,7 +95,6 @@ struct MeshAccel::Impl {
             t.clip.clear();
         }
         layouts = std::move(fresh);
-        face_count = count;
         view = layouts.view();
         built_cost = bbh::sah_cost(layouts, options.traversal);
     }
@@ -154,7 +152,7 @@ MeshAccelUpdate MeshAccel::update(const float* vertices, size_t vertex_count, co
     const std::vector<int32_t> face_ids = checked_faces(vertices, vertex_count, faces, face_count);
     Impl& m = *impl_;
     MeshAccelUpdate u;
-    if (!faces_changed && face_count == m.face_count && face_count > 0) {
+    if (!faces_changed && face_count == m.layouts.tree.face_count && face_count > 0) {
         refit_layouts(m.layouts, vertices, face_ids.data(), face_count);
         m.view = m.layouts.view();
         u.built_cost = m.built_cost;
