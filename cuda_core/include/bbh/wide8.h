@@ -103,7 +103,9 @@ private:
             go(n, first ? k0 : k1);
             return true;
         }
-        // Three or more: push all far-first, enter the last pushed (nearest).
+        // Three or more: push all far-first and enter the last pushed (the nearest), whose slot a
+        // three-step minimum finds (nearest_slot) while the sort runs: read back from the stack,
+        // the next node's loads waited for the sort (Suzanne's trace 5 % slower).
 #if BBH_AVX2
         const __m256 vdist = _mm256_load_ps(dist);
         const __m256i slots = sort_slots_far_first(vdist, hit_mask);
@@ -112,7 +114,9 @@ private:
         _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
                             _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
         _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(vdist, slots));
-        sp += __builtin_popcount(hit_mask);
+        sp += __builtin_popcount(hit_mask) - 1;  // the nearest, pushed last, is entered now
+        go(n, nearest_slot(vdist, hit_mask));
+        return true;
 #else
         int32_t keys[kWide8Width];
         int count = 0;
@@ -124,11 +128,11 @@ private:
             keys[j] = key;
         }
         for (int i = 0; i < count; ++i) push(n, keys[i] & 7, dist);
-#endif
         --sp;
         child = stack_child[sp];
         tris = stack_tris[sp];
         return true;
+#endif
     }
 
     BBH_HD void go(const Node8& n, int k) {

@@ -139,6 +139,17 @@ inline void traverse_wide8_frustum(const Wide8View& w, const PacketRays& rays, u
     int sp = 0;
     int32_t node = 0;  // the current inner node; -1 while at a leaf
     FrustumEntry leaf{0.0f, -1, -1};
+    // Enters child k of node `parent` at once: the nearest hit child, which the pop below would
+    // take straight back (its bound lies below the largest best t it was tested against, and no
+    // leaf has moved a best t since), without the round trip through the stack.
+    auto enter = [&](const Node8& n, int32_t parent, int k, float tnear) {
+        if (n.leaf_tris[k]) {
+            node = -1;
+            leaf = FrustumEntry{tnear, parent, k};
+        } else {
+            node = n.child[k];
+        }
+    };
     for (;;) {
         if (node >= 0) {
             const Node8& n = w.nodes[node];
@@ -152,18 +163,21 @@ inline void traverse_wide8_frustum(const Wide8View& w, const PacketRays& rays, u
                 const int k0 = lowest_bit(hit);
                 const uint32_t rest = hit & (hit - 1);
                 if (rest == 0) {  // one child (most nodes) or two: no sort
-                    stack[sp++] = FrustumEntry{d[k0], node, k0};
+                    enter(n, node, k0, d[k0]);
                 } else if ((rest & (rest - 1)) == 0) {
                     const int k1 = lowest_bit(rest);
-                    const bool first = d[k0] <= d[k1];  // the nearer on top
+                    const bool first = d[k0] <= d[k1];  // the nearer entered, the farther pushed
                     stack[sp++] = FrustumEntry{d[first ? k1 : k0], node, first ? k1 : k0};
-                    stack[sp++] = FrustumEntry{d[first ? k0 : k1], node, first ? k0 : k1};
+                    enter(n, node, first ? k0 : k1, d[first ? k0 : k1]);
                 } else {
                     alignas(32) int32_t order[kWide8Width];
                     _mm256_store_si256(reinterpret_cast<__m256i*>(order), sort_slots_far_first(dist, hit));
                     const int count = __builtin_popcount(hit);
-                    for (int i = 0; i < count; ++i) stack[sp++] = FrustumEntry{d[order[i]], node, order[i]};
+                    for (int i = 0; i + 1 < count; ++i) stack[sp++] = FrustumEntry{d[order[i]], node, order[i]};
+                    const int k = nearest_slot(dist, hit);  // order[count - 1], without waiting for the sort
+                    enter(n, node, k, d[k]);
                 }
+                continue;
             }
         } else {
             const Node8& n = w.nodes[leaf.parent];

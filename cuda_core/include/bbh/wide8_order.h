@@ -42,11 +42,8 @@ inline __m256i sort_layer(__m256i key, __m256i partner) {
     return _mm256_blend_epi32(_mm256_min_epi32(key, partner), _mm256_max_epi32(key, partner), KeepMax);
 }
 
-// The slots of a node's hit children (mask) sorted by far_first_key, largest first, in lanes
-// 0..popcount(mask)-1: the 19-comparator sorting network for eight keys, six layers of a
-// shuffle, a min, a max and a blend each, branch-free (the branches of an insertion sort
-// mispredict on incoherent rays).
-BBH_INLINED __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
+// far_first_key of each lane (AVX2): the hit lanes' (mask) keys, miss_key in the others.
+BBH_INLINED __m256i far_first_keys(__m256 dist, uint32_t mask, __m256i miss_key) {
     const __m256i slot = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
     __m256i bits = _mm256_castps_si256(dist);
     bits = _mm256_xor_si256(bits, _mm256_srli_epi32(_mm256_srai_epi32(bits, 31), 1));
@@ -54,7 +51,16 @@ BBH_INLINED __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
     const __m256i hit = _mm256_cmpgt_epi32(
         _mm256_and_si256(_mm256_set1_epi32(int32_t(mask)), _mm256_setr_epi32(1, 2, 4, 8, 16, 32, 64, 128)),
         _mm256_setzero_si256());
-    __m256i key = _mm256_blendv_epi8(_mm256_or_si256(_mm256_set1_epi32(INT32_MIN), slot), hit_key, hit);
+    return _mm256_blendv_epi8(miss_key, hit_key, hit);
+}
+
+// The slots of a node's hit children (mask) sorted by far_first_key, largest first, in lanes
+// 0..popcount(mask)-1: the 19-comparator sorting network for eight keys, six layers of a
+// shuffle, a min, a max and a blend each, branch-free (the branches of an insertion sort
+// mispredict on incoherent rays).
+BBH_INLINED __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
+    const __m256i slot = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+    __m256i key = far_first_keys(dist, mask, _mm256_or_si256(_mm256_set1_epi32(INT32_MIN), slot));
     key = sort_layer<0x33>(key, _mm256_shuffle_epi32(key, _MM_SHUFFLE(1, 0, 3, 2)));  // (0,2)(1,3)(4,6)(5,7)
     key = sort_layer<0x0F>(key, _mm256_permute2x128_si256(key, key, 1));             // (0,4)(1,5)(2,6)(3,7)
     key = sort_layer<0x55>(key, _mm256_shuffle_epi32(key, _MM_SHUFFLE(2, 3, 0, 1)));  // (0,1)(2,3)(4,5)(6,7)
@@ -62,6 +68,16 @@ BBH_INLINED __m256i sort_slots_far_first(__m256 dist, uint32_t mask) {
     key = sort_layer<0x0A>(key, _mm256_permutevar8x32_epi32(key, _mm256_setr_epi32(0, 4, 2, 6, 1, 5, 3, 7)));
     key = sort_layer<0x2A>(key, _mm256_permutevar8x32_epi32(key, _mm256_setr_epi32(0, 2, 1, 4, 3, 6, 5, 7)));
     return _mm256_and_si256(key, _mm256_set1_epi32(7));
+}
+
+// The slot of the hit child with the smallest far_first_key: the last of sort_slots_far_first,
+// found by a three-step minimum, so that the walk's next node does not wait for the sort.
+BBH_INLINED int nearest_slot(__m256 dist, uint32_t mask) {
+    __m256i key = far_first_keys(dist, mask, _mm256_set1_epi32(INT32_MAX));
+    key = _mm256_min_epi32(key, _mm256_permute2x128_si256(key, key, 1));
+    key = _mm256_min_epi32(key, _mm256_shuffle_epi32(key, _MM_SHUFFLE(1, 0, 3, 2)));
+    key = _mm256_min_epi32(key, _mm256_shuffle_epi32(key, _MM_SHUFFLE(2, 3, 0, 1)));
+    return _mm_cvtsi128_si32(_mm256_castsi256_si128(key)) & 7;
 }
 #endif
 
