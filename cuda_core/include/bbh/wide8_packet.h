@@ -437,7 +437,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const PacketRays& rays, ui
             uint32_t entered[kWide8Width];
             float key[kWide8Width];
             int order[kWide8Width];
-            int hit_count = 0;
+            int hit_count = 0, nearest = 0;
             for (int k = 0; k < kWide8Width && n.child[k] >= 0; ++k) {
                 __m256 lo_t[3], hi_t[3];
                 for (int a = 0; a < 3; ++a) {
@@ -473,6 +473,7 @@ inline void traverse_wide8_packet(const Wide8View& w, const PacketRays& rays, ui
                 tnear[hit_count] = _mm256_blendv_ps(nan, tn, in);
                 entered[hit_count] = uint32_t(_mm256_movemask_ps(in));
                 key[hit_count] = hmin(_mm256_blendv_ps(inf, tn, in));
+                if (hit_count == 0 || key[hit_count] <= key[nearest]) nearest = hit_count;
                 order[hit_count++] = k;
                 if (w.prefetch) prefetch_child(w, n, k);
             }
@@ -488,7 +489,9 @@ inline void traverse_wide8_packet(const Wide8View& w, const PacketRays& rays, ui
                     const int h = idx[i];
                     stack[sp++] = PacketEntry{tnear[h], n.child[order[h]], n.leaf_tris[order[h]]};
                 }
-                const int h = idx[hit_count - 1];
+                // idx[hit_count - 1], tracked as the keys came (the last of equal ones, as the
+                // sort leaves it), so that entering it does not wait for the sort
+                const int h = nearest;
                 child = n.child[order[h]];
                 tris = n.leaf_tris[order[h]];
                 active = entered[h];
