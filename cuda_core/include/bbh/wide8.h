@@ -91,8 +91,18 @@ private:
             go(n, k0);
             return true;
         }
-        if constexpr (AnyHit) {
+        if constexpr (AnyHit) {  // the others pushed in slot order, unsorted
+#if BBH_AVX2
+            const __m256i slots = packed_lanes(rest);
+            auto lanes = [](const void* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); };
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_child + sp), _mm256_permutevar8x32_epi32(lanes(n.child), slots));
+            _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
+                                _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
+            _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(_mm256_load_ps(dist), slots));
+            sp += __builtin_popcount(rest);
+#else
             for (uint32_t m = rest; m; m &= m - 1) push(n, lowest_bit(m), dist);
+#endif
             go(n, k0);
             return true;
         }

@@ -42,6 +42,29 @@ inline __m256i sort_layer(__m256i key, __m256i partner) {
     return _mm256_blend_epi32(_mm256_min_epi32(key, partner), _mm256_max_epi32(key, partner), KeepMax);
 }
 
+// The slots set in an eight-bit mask, in increasing order, packed into the low lanes (three bits
+// each): one row per mask, for the any-hit walk's unordered pushes in three vector stores.
+constexpr uint32_t packed_slots(uint32_t mask) {
+    uint32_t row = 0;
+    int n = 0;
+    for (int k = 0; k < 8; ++k)
+        if (mask >> k & 1) row |= uint32_t(k) << (3 * n++);
+    return row;
+}
+struct PackedSlotTable {
+    uint32_t row[256];
+    constexpr PackedSlotTable() : row{} {
+        for (uint32_t m = 0; m < 256; ++m) row[m] = packed_slots(m);
+    }
+};
+inline constexpr PackedSlotTable kPackedSlots{};
+
+// The permutation that packs the lanes set in mask into the low lanes, in slot order.
+BBH_INLINED __m256i packed_lanes(uint32_t mask) {
+    const __m256i row = _mm256_set1_epi32(int32_t(kPackedSlots.row[mask]));
+    return _mm256_and_si256(_mm256_srlv_epi32(row, _mm256_setr_epi32(0, 3, 6, 9, 12, 15, 18, 21)), _mm256_set1_epi32(7));
+}
+
 // far_first_key of each lane (AVX2): the hit lanes' (mask) keys, miss_key in the others.
 BBH_INLINED __m256i far_first_keys(__m256 dist, uint32_t mask, __m256i miss_key) {
     const __m256i slot = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
