@@ -93,13 +93,7 @@ private:
         }
         if constexpr (AnyHit) {  // the others pushed in slot order, unsorted
 #if BBH_AVX2
-            const __m256i slots = packed_lanes(rest);
-            auto lanes = [](const void* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); };
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_child + sp), _mm256_permutevar8x32_epi32(lanes(n.child), slots));
-            _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
-                                _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
-            _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(_mm256_load_ps(dist), slots));
-            sp += __builtin_popcount(rest);
+            push_slots(n, packed_lanes(rest), _mm256_load_ps(dist), __builtin_popcount(rest));
 #else
             for (uint32_t m = rest; m; m &= m - 1) push(n, lowest_bit(m), dist);
 #endif
@@ -118,13 +112,8 @@ private:
         // the next node's loads waited for the sort (Suzanne's trace 5 % slower).
 #if BBH_AVX2
         const __m256 vdist = _mm256_load_ps(dist);
-        const __m256i slots = sort_slots_far_first(vdist, hit_mask);
-        auto lanes = [](const void* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); };
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_child + sp), _mm256_permutevar8x32_epi32(lanes(n.child), slots));
-        _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
-                            _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
-        _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(vdist, slots));
-        sp += __builtin_popcount(hit_mask) - 1;  // the nearest, pushed last, is entered now
+        // all but the nearest pushed (it is the sort's last lane, past the new top), then entered
+        push_slots(n, sort_slots_far_first(vdist, hit_mask), vdist, __builtin_popcount(hit_mask) - 1);
         go(n, nearest_slot(vdist, hit_mask));
         return true;
 #else
@@ -155,6 +144,18 @@ private:
         stack_t[sp] = dist[k];
         ++sp;
     }
+#if BBH_AVX2
+    // Pushes the children in lanes 0..count-1 of slots (slot indices), in lane order: three
+    // vector stores of all eight lanes (hence the stacks' slack).
+    BBH_INLINED void push_slots(const Node8& n, __m256i slots, __m256 dist, int count) {
+        auto lanes = [](const void* p) { return _mm256_load_si256(reinterpret_cast<const __m256i*>(p)); };
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_child + sp), _mm256_permutevar8x32_epi32(lanes(n.child), slots));
+        _mm256_storeu_si256(reinterpret_cast<__m256i*>(stack_tris + sp),
+                            _mm256_permutevar8x32_epi32(lanes(n.leaf_tris), slots));
+        _mm256_storeu_ps(stack_t + sp, _mm256_permutevar8x32_ps(dist, slots));
+        sp += count;
+    }
+#endif
 };
 
 template <bool AnyHit, class Isect, class Counter>

@@ -139,9 +139,10 @@ inline void traverse_wide8_frustum(const Wide8View& w, const PacketRays& rays, u
     int sp = 0;
     int32_t node = 0;  // the current inner node; -1 while at a leaf
     FrustumEntry leaf{0.0f, -1, -1};
-    // Enters child k of node `parent` at once: the nearest hit child, which the pop below would
-    // take straight back (its bound lies below the largest best t it was tested against, and no
-    // leaf has moved a best t since), without the round trip through the stack.
+    // Moves to child k of node n (index parent): a popped entry, or at once the nearest hit
+    // child, which the pop would take straight back (its bound lies below the largest best t it
+    // was tested against, and no leaf has moved a best t since), without the round trip through
+    // the stack.
     auto enter = [&](const Node8& n, int32_t parent, int k, float tnear) {
         if (n.leaf_tris[k]) {
             node = -1;
@@ -217,13 +218,7 @@ inline void traverse_wide8_frustum(const Wide8View& w, const PacketRays& rays, u
             if (lanes_le(_mm256_set1_ps(stack[sp].tnear), p.t) & lanes & ~done) break;
         }
         const FrustumEntry& e = stack[sp];
-        const Node8& parent = w.nodes[e.parent];
-        if (parent.leaf_tris[e.slot]) {
-            node = -1;
-            leaf = e;
-        } else {
-            node = parent.child[e.slot];
-        }
+        enter(w.nodes[e.parent], e.parent, e.slot, e.tnear);
     }
 }
 
