@@ -119,8 +119,8 @@ def _shape(kind: str, params: dict, mesh: dict, **extra) -> dict:
 
 
 def _grouped(kind: str, params: dict, scene: dict) -> dict:
-    """The scene's bbh shapes traced through one group BBH, as `bbh render` loads XML scenes
-    (scene_load.group_wrappers)."""
+    """The scene's bbh shapes put in one group BBH, as `bbh render` loads XML scenes
+    (scene_load.group_wrappers), which traces them where their boxes overlap enough to pay."""
     if kind != "bbh":
         return scene
     from bbh.mitsuba.scene_load import GROUP_ID
@@ -128,7 +128,8 @@ def _grouped(kind: str, params: dict, scene: dict) -> dict:
     members = [k for k, v in scene.items() if isinstance(v, dict) and v.get("type") == "bbh"]
     for k in members:
         scene[k]["group_member"] = True
-    scene[GROUP_ID] = {"type": "bbh", **params, **{f"_member_{k}": {"type": "ref", "id": k} for k in members}}
+    scene[GROUP_ID] = {"type": "bbh", **params, "grouping": "auto",
+                       **{f"_member_{k}": {"type": "ref", "id": k} for k in members}}
     return scene
 
 
@@ -184,7 +185,7 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
         film = loaded["mesh"].sensors()[0].film().size()
         rows.append({"scene": sc.name, "res": f"{film[0]}x{film[1]}", "spp": sc.spp,
                      "bbh_shapes": sum(s.class_name() == "BBHShape" for s in loaded["bbh"].shapes()),
-                     "grouped": any(s.class_name() == "BBHGroup" for s in loaded["bbh"].shapes()),
+                     "grouped": any(s.class_name() == "BBHGroup" and s.primitive_count() > 0 for s in loaded["bbh"].shapes()),
                      "mesh_seconds": med["mesh"], "bbh_seconds": med["bbh"], "ratio": med["bbh"] / med["mesh"]})
         del loaded
     geo = math.exp(statistics.fmean(math.log(r["ratio"]) for r in rows)) if rows else float("nan")

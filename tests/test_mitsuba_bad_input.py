@@ -104,3 +104,11 @@ def test_a_mesh_of_2_24_triangles_is_refused_naming_the_limit(member):
     params.update()
     with pytest.raises(Exception, match="16777216 triangles, more than one bbh shape traces"):
         mi.load_dict({"type": "bbh", "mesh": mesh, "group_member": member})
+
+
+def test_an_unknown_grouping_is_refused_naming_the_choices():
+    mi.set_variant("llvm_ad_rgb")
+    member = {"type": "bbh", "group_member": True, "mesh": {"type": "rectangle"}}
+    with pytest.raises(Exception, match='grouping must be "always" or "auto", got "sometimes"'):
+        mi.load_dict({"type": "scene", "a": member,
+                      "g": {"type": "bbh", "grouping": "sometimes", "m": {"type": "ref", "id": "a"}}})

@@ -395,6 +395,57 @@ def test_bbh_render_groups_the_scenes_meshes_with_the_same_image():
     assert _mean_rel(images[True], images[False]) <= MEAN_REL_MAX
 
 
+def _two_cubes(grouping: str, gap: float):
+    """Two unit cubes whose centres lie `gap` apart, bbh shapes in one group. Lines crossing
+    the group's box cross 12 / (4 gap + 6) of the cubes' boxes on average (Cauchy's formula:
+    surface areas), more than one below gap 1.5."""
+    def cube(x):
+        return {"type": "bbh", "group_member": True, "bsdf": {"type": "diffuse"},
+                "mesh": {"type": "cube", "to_world": T().translate([x, 0.1 * x, 0]).scale(0.5)}}
+    return mi.load_dict({"type": "scene", "a": cube(-gap / 2), "b": cube(gap / 2),
+                         GROUP_ID: {"type": "bbh", "grouping": grouping,
+                                    "m1": {"type": "ref", "id": "a"}, "m2": {"type": "ref", "id": "b"}}})
+
+
+@pytest.mark.parametrize("gap, together", [(0.5, True), (1.2, True), (2.0, False), (6.0, False)])
+def test_auto_grouping_groups_only_meshes_whose_boxes_rays_cross_together(gap, together):
+    scenes = {g: _two_cubes(g, gap) for g in ("always", "auto")}
+    counts = {g: sorted(int(s.primitive_count()) for s in sc.shapes()) for g, sc in scenes.items()}
+    assert counts["always"] == [0, 0, 1]  # the members report nothing: the group traces them
+    assert counts["auto"] == ([0, 0, 1] if together else [0, 1, 1])
+    group = next(s for s in scenes["auto"].shapes() if s.id() == GROUP_ID)
+    assert ("each traced on its own" in str(group)) == (not together)
+    # the same hits either way: every ray through both cubes' region, from both sides
+    rng = np.random.default_rng(5)
+    n = 4096
+    x = rng.choice([-gap / 2, gap / 2], n) + rng.uniform(-0.7, 0.7, n)  # at either cube, and past its edges
+    o = np.stack([x, 0.1 * x + rng.uniform(-0.7, 0.7, n), np.full(n, 3.0)], 1)
+    d = np.stack([rng.uniform(-0.1, 0.1, n), rng.uniform(-0.1, 0.1, n), -np.ones(n)], 1)
+    ray = mi.Ray3f(mi.Point3f(*(mi.Float(c.astype(np.float32)) for c in o.T)),
+                   mi.Vector3f(*(mi.Float(c.astype(np.float32)) for c in d.T)))
+    hits = {}
+    for g, sc in scenes.items():
+        si = sc.ray_intersect(ray)
+        hits[g] = (np.asarray(si.t), np.asarray(si.p), np.asarray(si.prim_index), np.asarray(si.is_valid()))
+    assert hits["always"][3].mean() > 0.3  # most rays hit a cube
+    for a, b in zip(hits["always"], hits["auto"]):  # bitwise: the same triangles, the same refined t
+        assert np.array_equal(a, b)
+
+
+def test_bbh_render_leaves_apart_the_meshes_whose_boxes_overlap_little():
+    from bbh.mitsuba.loading import load_scene
+    from bbh.mitsuba.plugin_route import plugin_parts_report
+
+    # the icosahedron above a wide floor under a small light: a ray crossing their box crosses
+    # 0.61 of the three boxes
+    _, scene, edits = load_scene(SCENES_DIR / "icosahedron.xml", "llvm_ad_rgb", res=8, spp=2, bbh_shapes={},
+                                 for_integrators=False)
+    assert edits.grouped == 0 and edits.apart == len(edits.wrapped) == 3
+    assert sorted(int(s.primitive_count()) for s in scene.shapes()) == [0, 1, 1, 1]
+    report = plugin_parts_report(scene, edits, "path", "bbh", "wide8", "sah", False)
+    assert "each traced on its own" in report["mesh BBH"]
+
+
 def _instanced_scene(kind: str) -> dict:
     """A shapegroup of a cube, a rectangle and an analytic sphere, instanced twice (as Mitsuba's
     instancing render test has it); kind "group": the two meshes as bbh shapes of one group

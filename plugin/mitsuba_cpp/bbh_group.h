@@ -9,8 +9,17 @@
 // `bbh render` groups the meshes it wraps (scene_load.py); in XML a group is a bbh shape whose
 // nested objects are bbh shapes with group_member = true.
 //
+// A group pays where rays cross several members' boxes. Where they do not, it costs: Embree
+// calls a lone user geometry back for every ray, even one that enters no member's box, and each
+// hit takes one more symbolic call. With grouping = "auto" (what `bbh render` asks for) the group
+// is formed only if a ray crossing its box would, on average, cross more than one member box
+// (boxes_per_ray); otherwise the members are traced on their own and the group is left empty.
+// On the plugin benchmark's scenes this took the faster layout of the two on every one
+// (README: "Grouping by overlap").
+//
 // Included by bbh_shape.cpp after BBHShape; part of the bbh shape plugin.
 #pragma once
+#include <limits>
 #include <numeric>
 
 NAMESPACE_BEGIN(mitsuba)
@@ -32,6 +41,22 @@ public:
         if (m_members.empty())
             Throw("bbh group: no member bbh shapes");
         m_params = Member::accel_params(props);
+        const std::string grouping = props.get<std::string>("grouping", "always");
+        if (grouping != "always" && grouping != "auto")
+            Throw("bbh group: grouping must be \"always\" or \"auto\", got \"%s\"", grouping);
+        m_boxes_per_ray = boxes_per_ray();
+        if (grouping == "auto" && !(m_boxes_per_ray > 1.f)) {
+            // Apart, Embree would call back less than once per ray that crosses the group's
+            // box; together, once for every such ray (a lone user geometry is not culled by
+            // its box), through the larger tree and one more symbolic call per hit.
+            m_apart = m_members.size();
+            for (auto &m : m_members)
+                m->accel();  // built now, as a shape on its own is, not on its first ray
+            m_members.clear();
+            m_shape_type = ShapeType::Invalid;
+            initialize();
+            return;
+        }
         HostMeshes host = host_meshes();
         if (host.faces.size() / 3 >= Base::kMaxTriangles) {
             // Hits carry the triangle as an exactly representable float: the members trace
@@ -62,7 +87,9 @@ public:
                                                      uint32_t ray_flags, uint32_t recursion_depth,
                                                      Mask active) const override {
         MI_MASK_ARGUMENT(active);
-        if (recursion_depth != (m_is_instance ? 1u : 0u))
+        // No hit names a group whose members trace themselves, but symbolic calls trace every
+        // shape's code: its empty tables must not be read.
+        if (recursion_depth != (m_is_instance ? 1u : 0u) || m_members.empty())
             return dr::zeros<SurfaceInteraction3f>();
         Mask tagged = is_tagged(pi);
         // Our hits name the member in the tag; Mitsuba's form (a triangle of the group as a
@@ -130,6 +157,10 @@ public:
 
     std::string to_string() const override {
         std::ostringstream oss;
+        if (m_apart)
+            return tfm::format("BBHGroup[\n  %zu members, each traced on its own (grouping = \"auto\": a ray "
+                               "crossing the group's box enters %.2f of their boxes on average, at most 1)\n]",
+                               m_apart, m_boxes_per_ray);
         oss << "BBHGroup[" << std::endl << "  members = " << m_members.size() << ", triangles = " << m_member_of.size()
             << "," << std::endl << "  builder = \"" << m_params.builder << "\", traversal = \"" << m_params.traversal
             << "\", robust = " << (m_params.robust ? "true" : "false");
@@ -191,6 +222,22 @@ private:
         update_bbox();
     }
 
+    // The mean number of member boxes that a random line crossing the group's box crosses: by
+    // Cauchy's formula a convex body's share of the lines through a body around it is the ratio
+    // of their surface areas, so the members' areas summed over the group box's area. It is what
+    // Embree would call back per such ray if the members stood apart (a group: one call).
+    float boxes_per_ray() const {
+        ScalarBoundingBox3f all;
+        float apart = 0.f;
+        for (auto &m : m_members) {
+            const ScalarBoundingBox3f b = m->bbox();
+            all.expand(b);
+            apart += b.surface_area();
+        }
+        const float together = all.surface_area();
+        return together > 0.f ? apart / together : std::numeric_limits<float>::infinity();
+    }
+
     void update_bbox() {
         m_bbox = ScalarBoundingBox3f();
         for (auto &m : m_members)
@@ -205,6 +252,8 @@ private:
     DynamicBuffer<UInt32> m_member_of_dr, m_local_of_dr;
     DynamicBuffer<ShapePtr> m_members_dr;
     ScalarBoundingBox3f m_bbox;
+    float m_boxes_per_ray = 0.f;  // boxes_per_ray() when built
+    size_t m_apart = 0;           // grouping = "auto" found these members better traced apart
 };
 
 NAMESPACE_END(mitsuba)

@@ -84,6 +84,12 @@ BBH-traced mesh (:monosp:`bbh`)
      ``bbh_group.h``): one BBH over all its members' triangles, the only one Embree calls back.
      ``bbh render`` groups the meshes it wraps this way. A member builds a BBH of its own only
      if it is traced on its own. (Default: |false|)
+ * - grouping
+   - |string|
+   - On a group: ``always`` traces its members through one BBH; ``auto`` does so only where a
+     ray crossing the group's box would cross more than one member's box on average (the
+     members' box surface areas summed, over the group box's), and otherwise leaves each member
+     to trace itself, as ``bbh render`` asks. (Default: ``always``)
 
 BSDF, area emitter and media are declared on the ``bbh`` shape (an emitter on the nested mesh is
 refused: Mitsuba would never sample it). The nested mesh is not part of the scene: Embree sees

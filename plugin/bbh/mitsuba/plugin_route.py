@@ -44,7 +44,9 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
         tris = sum(int(s.effective_primitive_count()) for s in scene.shapes()
                    if s.class_name() == BBH_SHAPE_CLASS and s.id() in ours)
         grouped = (f", {edits.grouped} of them traced through one group BBH (one Embree callback per ray)"
-                   if edits.grouped else "")
+                   if edits.grouped else
+                   f", each traced on its own (their boxes overlap too little for one group BBH to pay)"
+                   if edits.apart else "")
         parts["mesh BBH"] = (f"used: {len(edits.wrapped)} bbh shapes wrapping {edits.mesh_count} meshes "
                              f"({tris} triangles), builder {builder}, traversal {traversal}{grouped}")
     elif not edits.own_bbh:

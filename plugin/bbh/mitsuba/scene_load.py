@@ -8,7 +8,8 @@
   (their nested meshes, parameters and BSDFs untouched).
 - `group_wrappers`: the bbh shapes a scene's meshes became are traced through one BBH over all
   their triangles (a group, plugin/mitsuba_cpp/bbh_group.h), so that Embree calls back once per
-  ray where it would enter every mesh's box; each keeps its BSDF, emitter, media and keys.
+  ray where it would enter every mesh's box; each keeps its BSDF, emitter, media and keys. The
+  group forms only where the meshes' boxes overlap enough for that to pay (grouping "auto").
 - film size and sample count overrides that work on every scene, not only on scenes that size
   their film with `$res`.
 
@@ -39,6 +40,7 @@ class SceneEdits:
     native_shapes: list = field(default_factory=list)  # plugin names of shapes left to Mitsuba
     own_bbh: list = field(default_factory=list)   # ids of the scene's own <shape type="bbh">, kept as written
     grouped: int = 0                              # bbh shapes traced through one group BBH
+    apart: int = 0                                # put in a group that found them better traced apart
     film: tuple | None = None                     # (width, height) after overrides
     spp: int | None = None
 
@@ -140,8 +142,10 @@ GROUP_ID = "_bbh_group"
 
 def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict) -> int:
     """Adds to the scene node one bbh shape grouping `wrappers` (bbh shape nodes it holds), which
-    then report no primitive to Embree (group_member): the group traces their triangles. Inside
-    shape groups (instancing) and for a lone wrapper nothing changes. Returns the wrappers grouped."""
+    then report no primitive to Embree (group_member): the group traces their triangles, if
+    their boxes overlap enough for that to pay (grouping "auto", bbh_group.h), and otherwise
+    leaves each to trace itself (SceneEdits.apart, set after instantiation). Inside shape groups
+    (instancing) and for a lone wrapper nothing changes. Returns the wrappers put in the group."""
     if len(wrappers) < 2:
         return 0
     group = mi.parser.SceneNode()
@@ -151,6 +155,7 @@ def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict) ->
     props.set_id(GROUP_ID)
     for name, value in shape_params.items():
         props[name] = value
+    props["grouping"] = "auto"  # only where rays cross several members' boxes (bbh_group.h)
     for w in wrappers:
         member = nodes[w].props
         member["group_member"] = True
@@ -238,4 +243,6 @@ def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, kee
         edits.wrapped, edits.native_shapes, edits.grouped = wrapped.wrapped, wrapped.native_shapes, wrapped.grouped
     # instantiate() does not add the scene's folder to the resolver as load_file does: the caller did.
     scene = mi.parser.instantiate(config, state)
+    if edits.grouped and not any(s.id() == GROUP_ID and s.primitive_count() > 0 for s in scene.shapes()):
+        edits.apart, edits.grouped = edits.grouped, 0  # the group traces nothing (bbh_group.h: grouping)
     return scene, edits
