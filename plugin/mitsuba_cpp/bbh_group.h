@@ -159,7 +159,8 @@ public:
         std::ostringstream oss;
         if (m_apart)
             return tfm::format("BBHGroup[\n  %zu members, each traced on its own (grouping = \"auto\": a ray "
-                               "crossing the group's box enters %.2f of their boxes on average, at most 1)\n]",
+                               "crossing the group's box would cross %.2f of their boxes on average, not more "
+                               "than one; decided when the group was built)\n]",
                                m_apart, m_boxes_per_ray);
         oss << "BBHGroup[" << std::endl << "  members = " << m_members.size() << ", triangles = " << m_member_of.size()
             << "," << std::endl << "  builder = \"" << m_params.builder << "\", traversal = \"" << m_params.traversal
