@@ -14,8 +14,8 @@
 // hit takes one more symbolic call. With grouping = "auto" (what `bbh render` asks for) the group
 // is formed only if a ray crossing its box would, on average, cross more than one member box
 // (boxes_per_ray); otherwise the members are traced on their own and the group is left empty.
-// On the plugin benchmark's scenes this took the faster layout of the two on every one
-// (README: "Grouping by overlap").
+// On the plugin benchmark's scenes this picked the faster layout of the two on every one, on
+// two of them by less than the noise (README: "Grouping by overlap").
 //
 // Included by bbh_shape.cpp after BBHShape; part of the bbh shape plugin.
 #pragma once
