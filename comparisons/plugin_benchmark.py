@@ -167,6 +167,8 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
     import drjit as dr
     import mitsuba as mi
 
+    from bbh.mitsuba.scene_load import group_traces
+
     mi.set_variant("llvm_ad_rgb")
     mi.set_log_level(mi.LogLevel.Error)
     work = work or Path("out") / "plugin_benchmark"
@@ -185,7 +187,7 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
         film = loaded["mesh"].sensors()[0].film().size()
         rows.append({"scene": sc.name, "res": f"{film[0]}x{film[1]}", "spp": sc.spp,
                      "bbh_shapes": sum(s.class_name() == "BBHShape" for s in loaded["bbh"].shapes()),
-                     "grouped": any(s.class_name() == "BBHGroup" and s.primitive_count() > 0 for s in loaded["bbh"].shapes()),
+                     "grouped": any(group_traces(s) for s in loaded["bbh"].shapes()),
                      "mesh_seconds": med["mesh"], "bbh_seconds": med["bbh"], "ratio": med["bbh"] / med["mesh"]})
         del loaded
     geo = math.exp(statistics.fmean(math.log(r["ratio"]) for r in rows)) if rows else float("nan")

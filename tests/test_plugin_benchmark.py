@@ -33,9 +33,10 @@ def test_the_builder_reaches_every_bbh_shape(tmp_path, name):
     small = plugin_benchmark.BenchScene(scene.name, 16, 4, scene.xml, scene.integrator)
     mi.set_variant("llvm_ad_rgb")
     s = plugin_benchmark.load(mi, small, "bbh", tmp_path, builder="sbvh")
+    from bbh.mitsuba.scene_load import group_traces
+
     # every shape that traces: the bbh shapes, and a group unless it left its members to trace themselves
-    shapes = [str(sh) for sh in s.shapes()
-              if sh.class_name() == "BBHShape" or (sh.class_name() == "BBHGroup" and sh.primitive_count() > 0)]
+    shapes = [str(sh) for sh in s.shapes() if sh.class_name() == "BBHShape" or group_traces(sh)]
     assert shapes and all('builder = "sbvh"' in text for text in shapes)
 
 

@@ -53,12 +53,7 @@ public:
             for (auto &m : m_members)
                 m->accel();  // built now, as a shape on its own is, not on its first ray
             m_members.clear();
-            m_shape_type = ShapeType::Invalid;
-            initialize();
-            return;
-        }
-        HostMeshes host = host_meshes();
-        if (host.faces.size() / 3 >= Base::kMaxTriangles) {
+        } else if (HostMeshes host = host_meshes(); host.faces.size() / 3 >= Base::kMaxTriangles) {
             // Hits carry the triangle as an exactly representable float: the members trace
             // themselves instead, each within that limit (checked when they load).
             Log(Warn, "bbh group: %zu triangles in all, too many for one BBH; its %zu members are traced one by one",

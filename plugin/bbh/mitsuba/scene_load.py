@@ -140,6 +140,12 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False, group
 GROUP_ID = "_bbh_group"
 
 
+def group_traces(shape) -> bool:
+    """Whether a shape is a group that traces its members (not one that left each to trace
+    itself: bbh_group.h, grouping)."""
+    return shape.class_name() == "BBHGroup" and shape.primitive_count() > 0
+
+
 def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict) -> int:
     """Adds to the scene node one bbh shape grouping `wrappers` (bbh shape nodes it holds), which
     then report no primitive to Embree (group_member): the group traces their triangles, if
@@ -243,6 +249,6 @@ def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, kee
         edits.wrapped, edits.native_shapes, edits.grouped = wrapped.wrapped, wrapped.native_shapes, wrapped.grouped
     # instantiate() does not add the scene's folder to the resolver as load_file does: the caller did.
     scene = mi.parser.instantiate(config, state)
-    if edits.grouped and not any(s.id() == GROUP_ID and s.primitive_count() > 0 for s in scene.shapes()):
+    if edits.grouped and not any(s.id() == GROUP_ID and group_traces(s) for s in scene.shapes()):
         edits.apart, edits.grouped = edits.grouped, 0  # the group traces nothing (bbh_group.h: grouping)
     return scene, edits
