@@ -25,6 +25,15 @@ const char* builder_name(BuilderKind kind) {
 namespace {
 
 // Surface-area costs in double: float overflows for boxes beyond ~1e19 on a side.
+double volume(const Box& b) {
+    if (is_empty(b)) return 0.0;
+    return (double(b.hi.x) - double(b.lo.x)) * (double(b.hi.y) - double(b.lo.y)) * (double(b.hi.z) - double(b.lo.z));
+}
+
+// mostly_empty's share: a leaf whose split sides hold less than this of its volume is split
+// (0.5 rendered issue 23's scenes faster than 0.7: its closing note).
+constexpr double kEmptyLeafVolume = 0.5;
+
 double half_area(const Box& b) {
     const double ex = double(b.hi.x) - b.lo.x, ey = double(b.hi.y) - b.lo.y, ez = double(b.hi.z) - b.lo.z;
     return ex * ey + ey * ez + ez * ex;
@@ -263,7 +272,7 @@ private:
             }
         }
         const double split_cost = p_.sah_traversal_cost + (area > 0.0 ? best_cost / area : leaf_cost);
-        if (split_cost >= leaf_cost && count <= p_.leaf_size) {
+        if (split_cost >= leaf_cost && count <= p_.leaf_size && !mostly_empty(box, object)) {
             spatial = SpatialSplit{};
             return false;
         }
@@ -277,6 +286,16 @@ private:
         });
         mid = size_t(it - refs_.begin());
         return true;
+    }
+
+    // Whether a leaf's box would be mostly empty space that its object split leaves out: the
+    // two sides' boxes together hold less than kEmptyLeafVolume of its volume (a floor and a
+    // wall, a backdrop's panels). SAH's areas price rays that come from outside; a ray that
+    // starts inside such a box (every ray in a room) always enters it and would test all its
+    // triangles, where the sides' thin boxes let it pass.
+    static bool mostly_empty(const Box& box, const ObjectSplit& split) {
+        const double whole = volume(box);
+        return whole > 0.0 && volume(split.left) + volume(split.right) < kEmptyLeafVolume * whole;
     }
 
     ObjectSplit find_object_split(size_t begin, size_t end, const Box& cbox) const {

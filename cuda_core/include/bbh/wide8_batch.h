@@ -224,6 +224,7 @@ inline bool same_octant(const Packet8& p, uint32_t lanes) {
 constexpr int kBlockFloats = int(sizeof(TriBlock) / sizeof(float));  // p[3][3][4] first, then prim[4]
 static_assert(sizeof(TriBlock) == 40 * sizeof(float), "TriBlock layout");
 constexpr uint32_t kMaxGatherBlocks = uint32_t(INT32_MAX / kBlockFloats);
+constexpr int kScalarRefineLanes = 2;  // refined_t_lanes: at most this many hits go lane by lane
 
 // o, d, tmin: the group's rays in the frame (Packet8's, as loaded); tmax their ranges' ends.
 // Out of line, as the rare steps of trace_wide8_batch: that loop's own code is kept small, so
@@ -232,7 +233,9 @@ __attribute__((noinline)) void refined_t_lanes(const TriBlock* blocks, uint32_t 
                                                const __m256 o[3], const __m256 d[3], __m256 tmin, __m256 tmax,
                                                uint32_t lanes, float* t) {
     if (!lanes) return;
-    if (block_count > kMaxGatherBlocks) {
+    // A few hits (Embree's packets often have one or two lanes on) cost less one by one than
+    // nine gathers.
+    if (block_count > kMaxGatherBlocks || __builtin_popcount(lanes) <= kScalarRefineLanes) {
         alignas(32) float ox[8], oy[8], oz[8], dx[8], dy[8], dz[8], lo[8], hi[8];
         _mm256_store_ps(ox, o[0]); _mm256_store_ps(oy, o[1]); _mm256_store_ps(oz, o[2]);
         _mm256_store_ps(dx, d[0]); _mm256_store_ps(dy, d[1]); _mm256_store_ps(dz, d[2]);
@@ -335,22 +338,28 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     walks.refine_t = refine_t;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
-        if (count < kPacketMinRays) {  // e.g. Embree's one-ray calls: no packet to gain
+        int on = count;  // the lanes to trace, at most
+        if (rays.active && count == kPacketLanes) {
+            uint64_t bytes;  // Embree's packets often have few lanes on
+            __builtin_memcpy(&bytes, rays.active + first, sizeof bytes);
+            on = __builtin_popcount(~uint32_t(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_cvtsi64_si128(int64_t(bytes)),
+                                                                                _mm_setzero_si128()))) & 0xFFu);
+            if (on == 0) {  // skip groups with none
+                for (int64_t i = first; i < first + count; ++i) out.write_miss(i);
+                totals.rays += uint64_t(count);
+                continue;
+            }
+        }
+        // Fewer rays than a packet (Embree's one-ray calls, and its packets with one or two
+        // lanes on, half of all calls in a volpath scene): no packet to gain, and the one-ray
+        // path skips the packet's set-up.
+        if (on < kPacketMinRays) {
             for (int64_t i = first; i < first + count; ++i) {
                 ProductionMode c;
                 trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
                 totals.add_ray(out.prim[i] >= 0);
             }
             continue;
-        }
-        if (rays.active && count == kPacketLanes) {
-            uint64_t bytes;  // Embree's packets often have few lanes on: skip groups with none
-            __builtin_memcpy(&bytes, rays.active + first, sizeof bytes);
-            if (bytes == 0) {
-                for (int64_t i = first; i < first + count; ++i) out.write_miss(i);
-                totals.rays += uint64_t(count);
-                continue;
-            }
         }
         Packet8 p;
         float t_back[kPacketLanes];

@@ -22,9 +22,10 @@ struct Box8Ray {
     int near_off[3], far_off[3];  // float offsets into the node: a * 8 (+ 24 for hi)
     uint32_t zero_axes;           // robust mode: axes whose direction component is exactly 0
     bool fused;                   // fast mode: planes as fused_slab
-    float o[3], inv[3], o_inv[3], tmin;
 #if BBH_AVX2
-    __m256 vo[3], vinv[3], vo_inv[3], vtmin;
+    __m256 vo[3], vinv[3], vo_inv[3], vtmin;  // (the AVX test reads only these)
+#else
+    float o[3], inv[3], o_inv[3], tmin;
 #endif
 };
 
@@ -49,24 +50,25 @@ BBH_HD int far_plane_offset(int a, bool down) { return a * kWide8Width + (down ?
 
 BBH_HD Box8Ray make_box8_ray(const Ray& r, float fused_limit) {
     Box8Ray b;
+    float o_inv[3];
     for (int a = 0; a < 3; ++a) {
         const bool neg = r.inv[a] < 0.0f;
         b.near_off[a] = near_plane_offset(a, neg);
         b.far_off[a] = far_plane_offset(a, neg);
-        b.o[a] = r.o[a];
-        b.inv[a] = r.inv[a];
-        b.o_inv[a] = r.o[a] * r.inv[a];
+        o_inv[a] = r.o[a] * r.inv[a];
     }
-    b.fused = is_finite(b.o_inv[0]) && is_finite(b.o_inv[1]) && is_finite(b.o_inv[2]) && fused_origin(r.o, fused_limit);
+    b.fused = is_finite(o_inv[0]) && is_finite(o_inv[1]) && is_finite(o_inv[2]) && fused_origin(r.o, fused_limit);
     b.zero_axes = uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2;
-    b.tmin = r.tmin;
 #if BBH_AVX2
     for (int a = 0; a < 3; ++a) {
-        b.vo[a] = _mm256_set1_ps(b.o[a]);
-        b.vinv[a] = _mm256_set1_ps(b.inv[a]);
-        b.vo_inv[a] = _mm256_set1_ps(b.o_inv[a]);
+        b.vo[a] = _mm256_set1_ps(r.o[a]);
+        b.vinv[a] = _mm256_set1_ps(r.inv[a]);
+        b.vo_inv[a] = _mm256_set1_ps(o_inv[a]);
     }
     b.vtmin = _mm256_set1_ps(r.tmin);
+#else
+    for (int a = 0; a < 3; ++a) { b.o[a] = r.o[a]; b.inv[a] = r.inv[a]; b.o_inv[a] = o_inv[a]; }
+    b.tmin = r.tmin;
 #endif
     return b;
 }
