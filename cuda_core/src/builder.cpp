@@ -25,6 +25,12 @@ const char* builder_name(BuilderKind kind) {
 namespace {
 
 // Surface-area costs in double: float overflows for boxes beyond ~1e19 on a side.
+double half_area(const Box& b) {
+    const double ex = double(b.hi.x) - b.lo.x, ey = double(b.hi.y) - b.lo.y, ez = double(b.hi.z) - b.lo.z;
+    return ex * ey + ey * ez + ez * ex;
+}
+
+// Volumes in double too; an empty box holds none.
 double volume(const Box& b) {
     if (is_empty(b)) return 0.0;
     return (double(b.hi.x) - double(b.lo.x)) * (double(b.hi.y) - double(b.lo.y)) * (double(b.hi.z) - double(b.lo.z));
@@ -33,11 +39,6 @@ double volume(const Box& b) {
 // mostly_empty's share: a leaf whose split sides hold less than this of its volume is split
 // (0.5 rendered issue 23's scenes faster than 0.7: its closing note).
 constexpr double kEmptyLeafVolume = 0.5;
-
-double half_area(const Box& b) {
-    const double ex = double(b.hi.x) - b.lo.x, ey = double(b.hi.y) - b.lo.y, ez = double(b.hi.z) - b.lo.z;
-    return ex * ey + ey * ez + ez * ex;
-}
 
 struct PrimRef {
     Box box;  // the triangle's box, or (sbvh) the box of its part inside a node
