@@ -62,6 +62,12 @@ inline void load_xyz_rows(const float* p, __m256 xyz[3]) {
     xyz[2] = _mm256_shuffle_ps(y0z0y1z1, c, _MM_SHUFFLE(3, 0, 3, 1));
 }
 
+// The lanes of eight active bytes (RayBatch's mask) that are on, as bits.
+inline uint32_t active_lane_bits(const uint8_t* active) {
+    const __m128i bytes = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(active));
+    return ~uint32_t(_mm_movemask_epi8(_mm_cmpeq_epi8(bytes, _mm_setzero_si128()))) & 0xFFu;
+}
+
 // Rays [first, first + count) of the batch into the tree's frame as one packet: the operations
 // of ray_to_frame and make_ray lane by lane (so each lane holds bitwise the Ray that the one-ray
 // path builds), three divisions per packet instead of three per ray. Returns the lanes to trace
@@ -97,10 +103,7 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
         tmin = column(rays.tmin, rays.tmin_default);
         tmax = column(rays.tmax, rays.tmax_default);
         active = 0xFFu;
-        if (rays.active) {
-            const __m128i bytes = _mm_loadl_epi64(reinterpret_cast<const __m128i*>(rays.active + first));
-            active = ~uint32_t(_mm_movemask_epi8(_mm_cmpeq_epi8(bytes, _mm_setzero_si128()))) & 0xFFu;
-        }
+        if (rays.active) active = active_lane_bits(rays.active + first);
     } else {
         alignas(32) float in[8][kPacketLanes];  // ox oy oz dx dy dz tmin tmax
         active = 0;
@@ -339,11 +342,8 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
         int on = count;  // the lanes to trace, at most
-        if (rays.active && count == kPacketLanes) {
-            uint64_t bytes;  // Embree's packets often have few lanes on
-            __builtin_memcpy(&bytes, rays.active + first, sizeof bytes);
-            on = __builtin_popcount(~uint32_t(_mm_movemask_epi8(_mm_cmpeq_epi8(_mm_cvtsi64_si128(int64_t(bytes)),
-                                                                                _mm_setzero_si128()))) & 0xFFu);
+        if (rays.active && count == kPacketLanes) {  // Embree's packets often have few lanes on
+            on = __builtin_popcount(active_lane_bits(rays.active + first));
             if (on == 0) {  // skip groups with none
                 for (int64_t i = first; i < first + count; ++i) out.write_miss(i);
                 totals.rays += uint64_t(count);
