@@ -173,11 +173,9 @@ void MeshAccel::intersect(const RayPacket& rays, const PacketHits& out) const {
     impl_->trace(rays, false, HitBatch{out.t, out.u, out.v, out.prim});
 }
 
-void MeshAccel::occluded(const RayPacket& rays, bool* hit) const {
+void MeshAccel::occluded(const RayPacket& rays, int32_t* hit_prim) const {
     float t[RayPacket::kMaxLanes], u[RayPacket::kMaxLanes], v[RayPacket::kMaxLanes];
-    int32_t prim[RayPacket::kMaxLanes];
-    impl_->trace(rays, true, HitBatch{t, u, v, prim});
-    for (int i = 0; i < rays.count; ++i) hit[i] = prim[i] >= 0;
+    impl_->trace(rays, true, HitBatch{t, u, v, hit_prim});
 }
 
 double MeshAccel::sah_cost() const { return bbh::sah_cost(impl_->layouts, impl_->options.traversal); }

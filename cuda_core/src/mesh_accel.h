@@ -109,8 +109,9 @@ public:
 
     // Closest hit of each active lane (tmin 0, as Mitsuba's rays have none).
     void intersect(const RayPacket& rays, const PacketHits& out) const;
-    // Any hit in (0, tmax) of each active lane: shadow rays.
-    void occluded(const RayPacket& rays, bool* hit) const;
+    // Any hit in (0, tmax) of each active lane: shadow rays. hit_prim: a triangle the lane hits
+    // (whichever the traversal met first), -1 where it hits none.
+    void occluded(const RayPacket& rays, int32_t* hit_prim) const;
 
     size_t memory_bytes() const;
     uint32_t depth() const;

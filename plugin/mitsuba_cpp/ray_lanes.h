@@ -1,9 +1,11 @@
 // The rays of one call into the bbh shape as host arrays the core reads (bbh::RayPacket): an
-// Embree packet's lanes or one scalar ray, on the stack (Embree calls back for every packet),
-// or, for direct JIT calls outside Embree, a whole evaluated wavefront copied to the host and
-// back. Part of the bbh shape plugin: compiled with the wheel's ABI flags.
+// Embree packet's lanes or one scalar ray, read where the caller holds them (Embree calls back
+// for every packet: a copy per column was a fixed cost of every call), or, for direct JIT calls
+// outside Embree, a whole evaluated wavefront copied to the host and back. Part of the bbh shape
+// plugin: compiled with the wheel's ABI flags.
 #pragma once
 #include <algorithm>
+#include <tuple>
 #include <vector>
 
 #include <drjit/array.h>
@@ -19,10 +21,11 @@ template <typename FloatP> struct RayLanes {
     static constexpr size_t Fixed = Jit ? 1 : (dr::is_array_v<FloatP> ? dr::size_v<FloatP> : 1);
     static_assert(Fixed <= size_t(kLanes), "an Embree packet wider than the core's RayPacket");
     enum Column { OX, OY, OZ, DX, DY, DZ, TMAX, T, PRIM, TAG, ACTIVE, kColumns };
+    static constexpr int kInputs = TMAX + 1;  // the ray's columns, OX .. TMAX
     size_t size = 0;
-    float fixed[kColumns][Fixed];
     std::vector<float> heap;
-    float *col[kColumns];
+    float *col[kColumns] = {};  // JIT calls: the columns on the host (an Embree packet's need none)
+    const float *in[kInputs];  // the ray's columns as the core reads them
     uint8_t active_lane[kLanes];
 
     template <typename Ray3fP> RayLanes(const Ray3fP &ray, const dr::mask_t<FloatP> &mask) {
@@ -31,39 +34,43 @@ template <typename FloatP> struct RayLanes {
             dr::eval(ray, mask);
             heap.assign(kColumns * size, 0.f);
             for (int c = 0; c < kColumns; ++c) col[c] = heap.data() + c * size;
-        } else {
-            size = Fixed;
-            for (int c = 0; c < kColumns; ++c) col[c] = fixed[c];
-        }
-        copy(OX, ray.o.x()); copy(OY, ray.o.y()); copy(OZ, ray.o.z());
-        copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
-        copy(TMAX, ray.maxt);
-        if constexpr (Jit) {
+            copy(OX, ray.o.x()); copy(OY, ray.o.y()); copy(OZ, ray.o.z());
+            copy(DX, ray.d.x()); copy(DY, ray.d.y()); copy(DZ, ray.d.z());
+            copy(TMAX, ray.maxt);
             copy(ACTIVE, dr::select(mask, FloatP(1.f), FloatP(0.f)));
-        } else {  // an Embree packet (at most kLanes): its mask straight into the core's bytes
+            for (int c = 0; c < kInputs; ++c) in[c] = col[c];
+            // T, PRIM and TAG need no initial values: every lane is written (misses included).
+        } else {  // an Embree packet (at most kLanes) or one ray: read in place
+            size = Fixed;
+            const float *place[kInputs] = { lanes_of(ray.o.x()), lanes_of(ray.o.y()), lanes_of(ray.o.z()),
+                                            lanes_of(ray.d.x()), lanes_of(ray.d.y()), lanes_of(ray.d.z()),
+                                            lanes_of(ray.maxt) };
+            for (int c = 0; c < kInputs; ++c) in[c] = place[c];
+            // its mask straight into the core's bytes
             for (size_t i = 0; i < Fixed; ++i) active_lane[i] = mask_lane(mask, i) ? 1 : 0;
         }
-        // T, PRIM and TAG need no initial values: every lane is written (misses included).
     }
 
-    template <typename V> void copy(Column c, const V &src) {
+    // The lanes of one column of an Embree packet (or the one value of a scalar ray), where
+    // the caller holds them.
+    template <typename V> static const float *lanes_of(const V &v) {
+        if constexpr (dr::is_array_v<V>) return v.data();
+        else return &v;
+    }
+    template <typename V> static const float *lanes_of(const V &&) = delete;  // a temporary's would dangle
+
+    template <typename V> void copy(Column c, const V &src) {  // a JIT column to the host
         float *dst = col[c];
-        if constexpr (dr::is_jit_v<V>) {
-            if (dr::width(src) == size) dr::store(dst, dr::detach(src));
-            else std::fill(dst, dst + size, dr::slice(dr::detach(src), 0));  // a broadcast literal
-        } else if constexpr (dr::is_array_v<V>) {
-            dr::store(dst, src);  // one vector store per column of an Embree packet
-        } else {
-            dst[0] = src;
-        }
+        if (dr::width(src) == size) dr::store(dst, dr::detach(src));
+        else std::fill(dst, dst + size, dr::slice(dr::detach(src), 0));  // a broadcast literal
     }
 
     bbh::RayPacket packet(size_t begin) {
         bbh::RayPacket p;
         p.count = int(std::min<size_t>(kLanes, size - begin));
-        p.ox = col[OX] + begin; p.oy = col[OY] + begin; p.oz = col[OZ] + begin;
-        p.dx = col[DX] + begin; p.dy = col[DY] + begin; p.dz = col[DZ] + begin;
-        p.tmax = col[TMAX] + begin;
+        p.ox = in[OX] + begin; p.oy = in[OY] + begin; p.oz = in[OZ] + begin;
+        p.dx = in[DX] + begin; p.dy = in[DY] + begin; p.dz = in[DZ] + begin;
+        p.tmax = in[TMAX] + begin;
         if constexpr (Jit)
             for (int i = 0; i < p.count; ++i) active_lane[i] = col[ACTIVE][begin + i] != 0.f ? 1 : 0;
         p.active = active_lane;
@@ -89,14 +96,31 @@ template <typename FloatP> struct RayLanes {
         }
     }
 
-    template <typename Out> Out result(Column c) const {
-        const float *values = col[c];
-        if constexpr (dr::is_jit_v<Out>)
-            return dr::load<Out>(values, size);
-        else if constexpr (dr::is_array_v<Out>)
-            return dr::load<Out>(values);
-        else
-            return values[0];
+    // scatter_hits' values for an Embree packet or one ray, straight from the core's hit arrays
+    // (Fixed lanes): t, the triangle and the tag.
+    static std::tuple<FloatP, FloatP, FloatP> hit_lanes(const float *hit_t, const int32_t *hit_prim,
+                                                        const uint32_t *member_of, const uint32_t *local_of) {
+        using Int32P = dr::int32_array_t<FloatP>;
+        using UInt32P = dr::uint32_array_t<FloatP>;
+        const FloatP t = load_lanes<FloatP>(hit_t);
+        const Int32P prim = load_lanes<Int32P>(hit_prim);
+        const FloatP prim_f(prim);
+        if (!member_of) return { t, prim_f, FloatP(-1.f) };
+        const dr::mask_t<UInt32P> hit = prim >= 0;
+        const UInt32P index(dr::select(hit, prim, 0));
+        const FloatP local(dr::gather<UInt32P>(local_of, index, hit)),
+                     member(dr::gather<UInt32P>(member_of, index, hit));
+        const dr::mask_t<FloatP> grouped = prim_f >= 0.f;
+        return { t, dr::select(grouped, local, prim_f), dr::select(grouped, -1.f - member, FloatP(-1.f)) };
+    }
+
+    template <typename V> static V load_lanes(const void *values) {
+        if constexpr (dr::is_array_v<V>) return dr::load<V>(values);
+        else return *static_cast<const V *>(values);
+    }
+
+    template <typename Out> Out result(Column c) const {  // a JIT column back from the host
+        return dr::load<Out>(col[c], size);
     }
 };
 

@@ -40,14 +40,20 @@ public:
         RayLanes<FloatP> lanes(ray, active);
         float t[kLanes], u[kLanes], v[kLanes];
         int32_t prim[kLanes];
-        for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
-            bbh::RayPacket packet = lanes.packet(begin);
-            bvh.intersect(packet, bbh::PacketHits{t, u, v, prim});  // inactive lanes: misses
-            lanes.scatter_hits(begin, packet.count, t, prim, m_hit_member, m_hit_local);
+        FloatP t_out, prim_f, tag;
+        if constexpr (RayLanes<FloatP>::Jit) {
+            for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
+                bbh::RayPacket packet = lanes.packet(begin);
+                bvh.intersect(packet, bbh::PacketHits{t, u, v, prim});  // inactive lanes: misses
+                lanes.scatter_hits(begin, packet.count, t, prim, m_hit_member, m_hit_local);
+            }
+            t_out = lanes.template result<FloatP>(RayLanes<FloatP>::T);
+            prim_f = lanes.template result<FloatP>(RayLanes<FloatP>::PRIM);
+            tag = lanes.template result<FloatP>(RayLanes<FloatP>::TAG);
+        } else {  // an Embree packet (at most kLanes) or one ray: one call, its hits in registers
+            bvh.intersect(lanes.packet(0), bbh::PacketHits{t, u, v, prim});
+            std::tie(t_out, prim_f, tag) = RayLanes<FloatP>::hit_lanes(t, prim, m_hit_member, m_hit_local);
         }
-        FloatP t_out = lanes.template result<FloatP>(RayLanes<FloatP>::T);
-        FloatP prim_f = lanes.template result<FloatP>(RayLanes<FloatP>::PRIM);
-        FloatP tag = lanes.template result<FloatP>(RayLanes<FloatP>::TAG);
         dr::mask_t<FloatP> valid = active && (prim_f >= 0.f);
         FloatP tri = dr::select(valid, prim_f, 0.f);
         return { valid, dr::select(valid, t_out, dr::Infinity<FloatP>), Point<FloatP, 2>(tri, tag),
@@ -58,14 +64,19 @@ public:
     dr::mask_t<FloatP> ray_test_impl(const Ray3fP &ray, ScalarIndex, dr::mask_t<FloatP> active) const {
         const bbh::MeshAccel &bvh = accel();
         RayLanes<FloatP> lanes(ray, active);
-        bool hit[kLanes];
-        for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
-            bbh::RayPacket packet = lanes.packet(begin);
-            bvh.occluded(packet, hit);
-            for (int i = 0; i < packet.count; ++i)
-                lanes.col[RayLanes<FloatP>::T][begin + i] = hit[i] ? 1.f : 0.f;
+        int32_t prim[kLanes];
+        if constexpr (RayLanes<FloatP>::Jit) {
+            for (size_t begin = 0; begin < lanes.size; begin += kLanes) {
+                bbh::RayPacket packet = lanes.packet(begin);
+                bvh.occluded(packet, prim);
+                for (int i = 0; i < packet.count; ++i)
+                    lanes.col[RayLanes<FloatP>::T][begin + i] = prim[i] >= 0 ? 1.f : 0.f;
+            }
+            return active && (lanes.template result<FloatP>(RayLanes<FloatP>::T) > 0.f);
+        } else {  // an Embree packet (at most kLanes) or one ray: one call
+            bvh.occluded(lanes.packet(0), prim);
+            return active && (FloatP(RayLanes<FloatP>::template load_lanes<dr::int32_array_t<FloatP>>(prim)) >= 0.f);
         }
-        return active && (lanes.template result<FloatP>(RayLanes<FloatP>::T) > 0.f);
     }
 
     MI_SHAPE_DEFINE_RAY_INTERSECT_METHODS()
