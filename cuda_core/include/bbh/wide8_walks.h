@@ -48,7 +48,19 @@ public:
     // Steps the walks, a finished one taking the next queued ray, until one is over with no ray
     // left to take (drain: until every walk is over). Finished rays' hits are written to out.
     void run(const Wide8View& w, const HitBatch& out, CounterTotals& totals, bool drain) {
+        static_assert(kWalks == 2, "the loop below steps two walks");
         for (;;) {
+            // Most steps: both walks live, stepped in turn until one ends, with none of the
+            // bookkeeping below (the same steps in the same order).
+            if (live_[0] && live_[1]) {
+                bool on0, on1;
+                do {
+                    on0 = walk_[0].step(w);
+                    on1 = walk_[1].step(w);
+                } while (on0 && on1);
+                if (!on0) { finish(0, w, out, totals); live_[0] = false; }
+                if (!on1) { finish(1, w, out, totals); live_[1] = false; }
+            }
             bool stepped = false;
             for (int j = 0; j < kWalks; ++j) {
                 if (!live_[j] && !refill(j, w, out, totals)) {
