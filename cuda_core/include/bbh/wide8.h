@@ -44,7 +44,7 @@ struct Wide8Walk {
         best = Hit{};
         best.t = r.tmax;
         counter = Counter{};
-        br = make_box8_ray(r, w.fused_origin_limit);
+        br = make_box8_ray<Isect::is_robust>(r, w.fused_origin_limit);
         child = 0;
         tris = 0;
         sp = 0;

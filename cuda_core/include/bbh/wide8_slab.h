@@ -23,7 +23,7 @@ struct Box8Ray {
     uint32_t zero_axes;           // robust mode: axes whose direction component is exactly 0
     bool fused;                   // fast mode: planes as fused_slab
 #if BBH_AVX2
-    __m256 vo[3], vinv[3], vo_inv[3], vtmin;  // (the AVX test reads only these)
+    __m256 vo[3], vinv[3], vo_inv[3], vtmin;  // (the AVX test reads only these; vo_inv only if fused, vo only if not)
 #else
     float o[3], inv[3], o_inv[3], tmin;
 #endif
@@ -48,6 +48,9 @@ BBH_HD bool fused_origin(Vec3 o, float fused_limit) {
 BBH_HD int near_plane_offset(int a, bool down) { return a * kWide8Width + (down ? 3 * kWide8Width : 0); }
 BBH_HD int far_plane_offset(int a, bool down) { return a * kWide8Width + (down ? 0 : 3 * kWide8Width); }
 
+// Conservative (robust mode, box_entry8<true>): the fields its test reads, zero_axes and o;
+// fast mode's: fused and, where the ray takes the fused planes, inv and o * inv only.
+template <bool Conservative>
 BBH_HD Box8Ray make_box8_ray(const Ray& r, float fused_limit) {
     Box8Ray b;
     float o_inv[3];
@@ -57,13 +60,15 @@ BBH_HD Box8Ray make_box8_ray(const Ray& r, float fused_limit) {
         b.far_off[a] = far_plane_offset(a, neg);
         o_inv[a] = r.o[a] * r.inv[a];
     }
-    b.fused = is_finite(o_inv[0]) && is_finite(o_inv[1]) && is_finite(o_inv[2]) && fused_origin(r.o, fused_limit);
-    b.zero_axes = uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2;
+    b.fused = !Conservative && is_finite(o_inv[0]) && is_finite(o_inv[1]) && is_finite(o_inv[2]) &&
+              fused_origin(r.o, fused_limit);
+    b.zero_axes = Conservative ? uint32_t(r.d.x == 0.0f) | uint32_t(r.d.y == 0.0f) << 1 | uint32_t(r.d.z == 0.0f) << 2
+                               : 0u;
 #if BBH_AVX2
     for (int a = 0; a < 3; ++a) {
-        b.vo[a] = _mm256_set1_ps(r.o[a]);
         b.vinv[a] = _mm256_set1_ps(r.inv[a]);
-        b.vo_inv[a] = _mm256_set1_ps(o_inv[a]);
+        if (b.fused) b.vo_inv[a] = _mm256_set1_ps(o_inv[a]);
+        else b.vo[a] = _mm256_set1_ps(r.o[a]);
     }
     b.vtmin = _mm256_set1_ps(r.tmin);
 #else
