@@ -137,7 +137,8 @@ def test_interleaved_walks_match_the_one_ray_path(mesh, any_hit, restore_isa):
     """On trees that outgrow the caches (the bunny's) fast-mode rays of incoherent groups are
     traced two at a time, a walk that ends taking the next queued ray, the walks paused across
     the coherent groups between (wide8_walks.h; Suzanne's rays go one by one): each ray must
-    still get bitwise its one-ray hit, with lanes off, odd batch sizes and group tails."""
+    still get bitwise its one-ray hit, with lanes off, odd batch sizes and group tails, and in
+    batches of one group, whose rays walk one by one."""
     v, f = mesh_arrays(mesh)
     oa, da = bbh.article_rays(v, 3001, seed=11)
     parts = [(oa[:1203], da[:1203]), (oa[1203:], da[1203:])]
@@ -156,6 +157,15 @@ def test_interleaved_walks_match_the_one_ray_path(mesh, any_hit, restore_isa):
         assert_bitwise(bvh.trace(o, d, traversal="wide8", any_hit=any_hit, active=active), one_ray, f"{mesh}/{name}")
         tail = bvh.trace(o[:13], d[:13], traversal="wide8", any_hit=any_hit)  # one group and a tail
         assert_bitwise(tail, bvh.trace(o[:13], d[:13], traversal="wide8", counters=True, any_hit=any_hit), name)
+        # Batches of one group at most (the plugin's Embree packets) walk their rays one by one.
+        # (A few rays left on in one direction octant go as a packet, whose any hit may be
+        # another triangle: there only whether a ray hits must agree.)
+        for size in (8, 5):
+            chunks = [bvh.trace(o[i:i + size], d[i:i + size], traversal="wide8", any_hit=any_hit,
+                                active=active[i:i + size]) for i in range(0, 400, size)]
+            for field in ("hit",) if any_hit else ("prim", "t", "u", "v"):
+                np.testing.assert_array_equal(np.concatenate([getattr(c, field) for c in chunks]),
+                                              getattr(one_ray, field)[:400], err_msg=f"{mesh}/{name}/{size}: {field}")
 
 
 @pytest.mark.parametrize("mesh", ["suzanne", "bunny"])

@@ -330,8 +330,10 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     const bool small_tree = w.node_count <= kPacketTreeNodes;
     const float spread = packet_origin_spread(w);
     // Incoherent groups: their fast rays on trees that outgrow the caches go through two
-    // interleaved walks (wide8_walks.h), the others one by one.
-    const bool interleave = !Isect::is_robust && w.prefetch;
+    // interleaved walks (wide8_walks.h), the others one by one. A batch of one group (an Embree
+    // packet: two or three rays walked per call on average in the Cornell box) walks its rays
+    // one by one: queueing and refilling cost more there than the overlap of two walks returns.
+    const bool interleave = !Isect::is_robust && w.prefetch && end - begin > kPacketLanes;
     struct NoWalks {  // robust mode's: two walks of its rays spill registers (measured slower)
         void add(const PacketRays&, int, int64_t, float) {}
         void run(const Wide8View&, const HitBatch&, CounterTotals&, bool) {}
