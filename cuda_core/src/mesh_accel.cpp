@@ -109,6 +109,7 @@ struct MeshAccel::Impl {
         batch.tmin_default = 0.0f;  // Mitsuba's rays start at their origin (spawn_ray offsets it)
         batch.active = r.active;
         batch.count = r.count;
+        batch.contiguous = true;
         TraceOptions o = options;
         o.any_hit = any_hit;
         o.refine_t = !any_hit;  // occluded() reads only whether a ray hits

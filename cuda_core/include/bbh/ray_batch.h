@@ -20,6 +20,10 @@ struct RayBatch {
     // Optional per-ray active mask (nonzero = trace); null: every ray is active. An inactive
     // ray is written as a miss and costs no box or triangle test.
     const uint8_t* active = nullptr;
+    // Set by a caller whose columns all have stride 1 (or no data): the CPU batch loop then
+    // reads eight rays without checking each column (the Mitsuba plugin's packets: a check of
+    // every column on every call).
+    bool contiguous = false;
     BBH_HD bool is_active(int64_t i) const { return !active || active[i] != 0; }
     BBH_HD Vec3 origin(int64_t i) const { return {ox[i], oy[i], oz[i]}; }
     BBH_HD Vec3 direction(int64_t i) const { return {dx[i], dy[i], dz[i]}; }

@@ -77,9 +77,18 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
     __m256 o[3], d[3], tmin, tmax;
     uint32_t active;
     auto gatherable = [](const StridedFloat& c) { return !c.data || (c.stride >= -(1 << 24) && c.stride <= (1 << 24)); };
-    if (count == kPacketLanes && gatherable(rays.ox) && gatherable(rays.oy) && gatherable(rays.oz) &&
-        gatherable(rays.dx) && gatherable(rays.dy) && gatherable(rays.dz) && gatherable(rays.tmin) &&
-        gatherable(rays.tmax)) {
+    if (count == kPacketLanes && rays.contiguous) {  // each column in one load
+        auto column = [&](const StridedFloat& c, float fallback) {
+            return c.data ? _mm256_loadu_ps(c.data + first) : _mm256_set1_ps(fallback);
+        };
+        o[0] = column(rays.ox, 0.0f); o[1] = column(rays.oy, 0.0f); o[2] = column(rays.oz, 0.0f);
+        d[0] = column(rays.dx, 1.0f); d[1] = column(rays.dy, 0.0f); d[2] = column(rays.dz, 0.0f);
+        tmin = column(rays.tmin, rays.tmin_default);
+        tmax = column(rays.tmax, rays.tmax_default);
+        active = rays.active ? active_lane_bits(rays.active + first) : 0xFFu;
+    } else if (count == kPacketLanes && gatherable(rays.ox) && gatherable(rays.oy) && gatherable(rays.oz) &&
+               gatherable(rays.dx) && gatherable(rays.dy) && gatherable(rays.dz) && gatherable(rays.tmin) &&
+               gatherable(rays.tmax)) {
         // A full group: each column in one load (contiguous) or one gather (strided, e.g. the
         // (N, 3) arrays of the Python API); lanes the mask turns off are replaced below.
         auto column = [&](const StridedFloat& c, float fallback) {
