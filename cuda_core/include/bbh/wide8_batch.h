@@ -77,42 +77,32 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
     __m256 o[3], d[3], tmin, tmax;
     uint32_t active;
     auto gatherable = [](const StridedFloat& c) { return !c.data || (c.stride >= -(1 << 24) && c.stride <= (1 << 24)); };
-    if (count == kPacketLanes && rays.contiguous) {  // each column in one load
-        auto column = [&](const StridedFloat& c, float fallback) {
-            return c.data ? _mm256_loadu_ps(c.data + first) : _mm256_set1_ps(fallback);
-        };
-        o[0] = column(rays.ox, 0.0f); o[1] = column(rays.oy, 0.0f); o[2] = column(rays.oz, 0.0f);
-        d[0] = column(rays.dx, 1.0f); d[1] = column(rays.dy, 0.0f); d[2] = column(rays.dz, 0.0f);
-        tmin = column(rays.tmin, rays.tmin_default);
-        tmax = column(rays.tmax, rays.tmax_default);
-        active = rays.active ? active_lane_bits(rays.active + first) : 0xFFu;
-    } else if (count == kPacketLanes && gatherable(rays.ox) && gatherable(rays.oy) && gatherable(rays.oz) &&
-               gatherable(rays.dx) && gatherable(rays.dy) && gatherable(rays.dz) && gatherable(rays.tmin) &&
-               gatherable(rays.tmax)) {
+    // A caller that marks its columns contiguous (the plugin) skips the per-column checks.
+    if (count == kPacketLanes &&
+        (rays.contiguous || (gatherable(rays.ox) && gatherable(rays.oy) && gatherable(rays.oz) && gatherable(rays.dx) &&
+                             gatherable(rays.dy) && gatherable(rays.dz) && gatherable(rays.tmin) && gatherable(rays.tmax)))) {
         // A full group: each column in one load (contiguous) or one gather (strided, e.g. the
         // (N, 3) arrays of the Python API); lanes the mask turns off are replaced below.
         auto column = [&](const StridedFloat& c, float fallback) {
             if (!c.data) return _mm256_set1_ps(fallback);
-            const float* base = c.data + first * c.stride;
-            if (c.stride == 1) return _mm256_loadu_ps(base);
+            if (rays.contiguous || c.stride == 1) return _mm256_loadu_ps(c.data + first);
             const __m256i idx = _mm256_mullo_epi32(_mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7),
                                                    _mm256_set1_epi32(int32_t(c.stride)));
-            return _mm256_i32gather_ps(base, idx, 4);
+            return _mm256_i32gather_ps(c.data + first * c.stride, idx, 4);
         };
-        if (xyz_rows(rays.ox, rays.oy, rays.oz)) {
+        if (!rays.contiguous && xyz_rows(rays.ox, rays.oy, rays.oz)) {
             load_xyz_rows(rays.ox.data + first * 3, o);
         } else {
             o[0] = column(rays.ox, 0.0f); o[1] = column(rays.oy, 0.0f); o[2] = column(rays.oz, 0.0f);
         }
-        if (xyz_rows(rays.dx, rays.dy, rays.dz)) {
+        if (!rays.contiguous && xyz_rows(rays.dx, rays.dy, rays.dz)) {
             load_xyz_rows(rays.dx.data + first * 3, d);
         } else {
             d[0] = column(rays.dx, 1.0f); d[1] = column(rays.dy, 0.0f); d[2] = column(rays.dz, 0.0f);
         }
         tmin = column(rays.tmin, rays.tmin_default);
         tmax = column(rays.tmax, rays.tmax_default);
-        active = 0xFFu;
-        if (rays.active) active = active_lane_bits(rays.active + first);
+        active = rays.active ? active_lane_bits(rays.active + first) : 0xFFu;
     } else {
         alignas(32) float in[8][kPacketLanes];  // ox oy oz dx dy dz tmin tmax
         active = 0;
