@@ -50,11 +50,10 @@ if(NOT BBH_SIMD)
   target_compile_definitions(bbh_cpu PUBLIC BBH_NO_SIMD)
   message(STATUS "mitsuba-bbh: BBH_SIMD=OFF: scalar traversals only")
 elseif(CMAKE_SYSTEM_PROCESSOR MATCHES "x86_64|AMD64|amd64" AND CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
-  target_sources(bbh_cpu PRIVATE cuda_core/src/isa/isa_avx2.cpp cuda_core/src/isa/isa_avx512.cpp)
-  set_source_files_properties(cuda_core/src/isa/isa_avx2.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mpopcnt")
-  set_source_files_properties(cuda_core/src/isa/isa_avx512.cpp PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mpopcnt;-mavx512f;-mavx512vl;-mavx512bw;-mavx512dq")
+  include(cmake/simd_compiler.cmake)
+  bbh_simd_units(bbh_cpu
+    cuda_core/src/isa/isa_avx2.cpp "-mavx2 -mfma -mpopcnt"
+    cuda_core/src/isa/isa_avx512.cpp "-mavx2 -mfma -mpopcnt -mavx512f -mavx512vl -mavx512bw -mavx512dq")
   target_compile_definitions(bbh_cpu PUBLIC BBH_WITH_AVX)
 endif()
 if(BBH_SANITIZE)

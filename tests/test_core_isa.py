@@ -3,6 +3,7 @@ with brute force and with the others bitwise, counters included; the ISA can be 
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 
@@ -10,7 +11,7 @@ import numpy as np
 import pytest
 
 import bbh
-from bbh.core import isa, set_isa, supported_isas
+from bbh.core import isa, isa_compiler, set_isa, supported_isas
 from helpers import mesh_arrays, mesh_rays, reference_hits
 from test_core_agreement import assert_same_closest_hits
 
@@ -29,6 +30,17 @@ def test_this_machine_runs_the_8_wide_paths():
     if "avx512" in ISAS:
         assert "avx2" in ISAS  # AVX-512 machines run the AVX2 path too (forced, in the tests below)
     assert isa() == ISAS[-1] or "BBH_ISA" in os.environ
+
+
+def test_each_isa_names_its_compiler(restore_isa):
+    """The AVX units build with clang++ where one is installed (cmake/simd_compiler.cmake), the
+    others with the project's compiler; every unit says which built it."""
+    for name in ISAS:
+        set_isa(name)
+        compiler = isa_compiler()
+        assert compiler.split()[0] in ("gcc", "clang") and len(compiler.split()) >= 2, compiler
+        if name in ("avx2", "avx512") and shutil.which("clang++"):
+            assert compiler.startswith("clang "), f"{name} built by {compiler}, though clang++ is installed"
 
 
 @pytest.mark.parametrize("name", ISAS)

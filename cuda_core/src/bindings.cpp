@@ -199,6 +199,13 @@ NB_MODULE(_core, m) {
 
     m.def("isa", []() { return std::string(bbh::isa_name(bbh::current_isa())); },
           "the instruction set traces use now (scalar, default, avx2, avx512)");
+    m.def("isa_compiler",
+          []() {
+              std::string name = bbh::isa_compiler();  // __clang_version__ ends in a space
+              while (!name.empty() && name.back() == ' ') name.pop_back();
+              return name;
+          },
+          "the compiler that built the current instruction set's traversals (e.g. 'clang 14.0.6')");
     m.def("packets", []() { return bbh::packets_enabled(); },
           "Whether the 8-wide CPU traversal traces coherent groups of rays as packets.");
     m.def("set_packets", [](bool enabled) { bbh::set_packets(enabled); }, "enabled"_a,

@@ -17,12 +17,15 @@ using ArticleRangeFn = void (*)(const void* view, uint64_t seed, const float* ce
                                 int64_t begin, int64_t end, uint64_t* totals);
 // Whether the TU implements a traversal id (the AVX TUs hold only the 8-wide one).
 using TracesFn = bool (*)(int traversal);
+// The compiler that built the TU ("gcc 12.2.0", "clang 14.0.6": cmake/simd_compiler.cmake).
+using CompilerFn = const char* (*)();
 
 #define BBH_ISA_DECLARE(suffix)                                                                              \
     void trace_range_##suffix(const void*, const void*, const void*, const void*, int64_t, int64_t, uint64_t*); \
     void article_range_##suffix(const void*, uint64_t, const float*, float, const void*, int64_t, int64_t,      \
                                 uint64_t*);                                                                  \
-    bool traces_##suffix(int traversal);
+    bool traces_##suffix(int traversal);                                                                     \
+    const char* compiler_##suffix();
 BBH_ISA_DECLARE(scalar)
 BBH_ISA_DECLARE(default)
 BBH_ISA_DECLARE(avx2)
@@ -72,11 +75,14 @@ struct IsaEntry {
     bbh_isa::TraceRangeFn trace;
     bbh_isa::ArticleRangeFn article;
     bbh_isa::TracesFn traces;
+    bbh_isa::CompilerFn compiler;
 };
 
 // The translation unit that traces a traversal (id) under current_isa(): that ISA's, or the
 // default build's for the traversals it leaves out (the AVX ones hold the 8-wide one only).
 const IsaEntry& isa_for(int traversal);
+// The compiler of the current ISA's translation unit.
+const char* isa_compiler();
 
 }  // namespace bbh
 

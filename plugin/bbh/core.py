@@ -226,6 +226,12 @@ def isa() -> str:
     return _core.isa()
 
 
+def isa_compiler() -> str:
+    """The compiler that built the current instruction set's traversals, e.g. 'clang 14.0.6' (the
+    SIMD units build with clang++ where it is installed: cmake/simd_compiler.cmake)."""
+    return _core.isa_compiler()
+
+
 def supported_isas() -> list[str]:
     """Instruction sets this binary has and this CPU runs, in rising order."""
     return list(_core.supported_isas())

@@ -116,4 +116,14 @@ bool BBH_ISA_CAT(traces_, BBH_ISA_SUFFIX)(int traversal) {
            BBH_ISA_NS::implements(BBH_ISA_NS::Traversal(traversal));
 }
 
+const char* BBH_ISA_CAT(compiler_, BBH_ISA_SUFFIX)() {
+#if defined(__clang__)
+    return "clang " __clang_version__;
+#elif defined(__GNUC__)
+    return "gcc " __VERSION__;
+#else
+    return "unknown";
+#endif
+}
+
 }  // namespace bbh_isa

@@ -192,8 +192,10 @@ def run_throughput(args) -> int:
                                peers=("mitsuba-llvm", "embreex") + (("warp-cpu",) if args.warp else ()),
                                progress=bar, sah_traversal_cost=args.sah_cost)
     ratios = ratio_to(rows)
+    from bbh.core import isa, isa_compiler
+
     if args.json:
-        emit_json({"rays": args.rays, "repeats": args.repeats,
+        emit_json({"rays": args.rays, "repeats": args.repeats, "isa": isa(), "isa_compiler": isa_compiler(),
                    "rows": [dict(r.to_dict(), ratio_to_mitsuba=ratios.get((r.mesh, r.config))) for r in rows]})
         return 0
     table = []
@@ -208,7 +210,8 @@ def run_throughput(args) -> int:
     print(format_table(["mesh", "tracer", "config", "Mrays/s", "x Mitsuba", "build ms", "bytes/tri",
                         "layout B/tri", "hit %", "same prim %"], table,
                        f"{args.rays:,} article rays, median of {args.repeats}, threads: "
-                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex); ours trace "
+                       f"{args.threads or 'all'} (ours), Dr.Jit's pool (Mitsuba), 1 (embreex); ours: the "
+                       f"{isa()} traversals built by {isa_compiler()}, tracing "
                        f"Mitsuba's Dr.Jit rays into Dr.Jit arrays (output='drjit'); bytes/tri: "
                        f"every layout the tree holds at that row, layout B/tri: what its traversal reads"))
     return 0
