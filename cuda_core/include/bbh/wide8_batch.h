@@ -157,6 +157,14 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
     return lanes;
 }
 
+// Rays first..first+7 of out written as misses (HitBatch::write_miss) in four vector stores.
+inline void write_misses8(const HitBatch& out, int64_t first) {
+    _mm256_storeu_ps(out.t + first, _mm256_set1_ps(kInf));
+    _mm256_storeu_ps(out.u + first, _mm256_setzero_ps());
+    _mm256_storeu_ps(out.v + first, _mm256_setzero_ps());
+    _mm256_storeu_si256(reinterpret_cast<__m256i*>(out.prim + first), _mm256_set1_epi32(-1));
+}
+
 // Lanes whose origin (in the frame) lies outside the region fast mode serves (frame.h).
 inline uint32_t far_origin_lanes(const FastModeLimits& lim, const Packet8& p) {
     const float lo[3] = {lim.fast_origins.lo.x, lim.fast_origins.lo.y, lim.fast_origins.lo.z};
@@ -346,7 +354,7 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         if (rays.active && count == kPacketLanes) {  // Embree's packets often have few lanes on
             on = __builtin_popcount(active_lane_bits(rays.active + first));
             if (on == 0) {  // skip groups with none
-                for (int64_t i = first; i < first + count; ++i) out.write_miss(i);
+                write_misses8(out, first);
                 totals.rays += uint64_t(count);
                 continue;
             }
@@ -355,6 +363,21 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
         // lanes on, half of all calls in a volpath scene): no packet to gain, and the one-ray
         // path skips the packet's set-up.
         if (on < kPacketMinRays) {
+            if (rays.active && count == kPacketLanes) {
+                // The lanes off as misses in four stores, the lanes on one by one (as
+                // trace_batch_item traces them): the loop below tests and writes every lane.
+                ProductionMode c;
+                write_misses8(out, first);
+                for (uint32_t m = active_lane_bits(rays.active + first); m; m &= m - 1) {
+                    const int64_t i = first + lowest_bit(m);
+                    const Hit h = trace_one<Traversal::Wide8, AnyHit, Isect>(bvh, rays.origin(i), rays.direction(i),
+                                                                              rays.t_min(i), rays.t_max(i), c);
+                    out.write(i, h);
+                    totals.hits += uint64_t(h.found());
+                }
+                totals.rays += uint64_t(kPacketLanes);
+                continue;
+            }
             for (int64_t i = first; i < first + count; ++i) {
                 ProductionMode c;
                 trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
