@@ -9,19 +9,21 @@ PYTHON=${PYTHON:-python3}
 # tsl/robin_map.h; the wheel does not ship it and Debian's robin-map-dev has the same layout.
 # The core's SIMD traversal units build with clang++ where it is installed (faster code than
 # GCC's: README, "The SIMD units' compiler"); without it GCC builds them, as it does the rest.
-need=()
-[ -f /usr/include/tsl/robin_map.h ] || need+=(robin-map-dev)
-command -v clang++ > /dev/null || need+=(clang)
-if [ ${#need[@]} -gt 0 ]; then
-  if [ "$(id -u)" = 0 ] && command -v apt-get > /dev/null; then
-    apt-get update -qq > /dev/null && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${need[@]}" > /dev/null
-  elif [ ! -f /usr/include/tsl/robin_map.h ]; then
-    echo "error: tsl/robin_map.h is missing: run 'sudo apt-get install robin-map-dev' (Debian/Ubuntu) first" >&2
-    exit 1
-  else
-    echo "note: clang++ not found: GCC builds the SIMD traversal units ('sudo apt-get install clang' for faster ones)" >&2
-  fi
+# As root with apt-get, both are installed where missing; clang is optional: if it cannot be
+# installed, the build goes on with GCC.
+if [ "$(id -u)" = 0 ] && command -v apt-get > /dev/null &&
+   { [ ! -f /usr/include/tsl/robin_map.h ] || ! command -v clang++ > /dev/null; }; then
+  apt-get update -qq > /dev/null || true
+  [ -f /usr/include/tsl/robin_map.h ] || DEBIAN_FRONTEND=noninteractive apt-get install -y -qq robin-map-dev > /dev/null
+  command -v clang++ > /dev/null || DEBIAN_FRONTEND=noninteractive apt-get install -y -qq clang > /dev/null ||
+    echo "note: 'apt-get install clang' failed: GCC builds the SIMD traversal units" >&2
 fi
+if [ ! -f /usr/include/tsl/robin_map.h ]; then
+  echo "error: tsl/robin_map.h is missing: run 'sudo apt-get install robin-map-dev' (Debian/Ubuntu) first" >&2
+  exit 1
+fi
+command -v clang++ > /dev/null ||
+  echo "note: clang++ not found: GCC builds the SIMD traversal units ('sudo apt-get install clang' for faster ones)" >&2
 if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
