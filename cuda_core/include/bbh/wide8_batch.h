@@ -350,30 +350,22 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
     walks.refine_t = refine_t;
     for (int64_t first = begin; first < end; first += kPacketLanes) {
         const int count = int(end - first < kPacketLanes ? end - first : kPacketLanes);
-        int on = count;  // the lanes to trace, at most
-        if (rays.active && count == kPacketLanes) {  // Embree's packets often have few lanes on
-            on = __builtin_popcount(active_lane_bits(rays.active + first));
-            if (on == 0) {  // skip groups with none
-                write_misses8(out, first);
-                totals.rays += uint64_t(count);
-                continue;
-            }
-        }
-        // Fewer rays than a packet (Embree's one-ray calls, and its packets with one or two
+        // A full group with an active mask (Embree's packets, which often have few lanes on):
+        // the lanes on as bits.
+        const bool masked = rays.active && count == kPacketLanes;
+        const uint32_t on_bits = masked ? active_lane_bits(rays.active + first) : 0u;
+        const int on = masked ? __builtin_popcount(on_bits) : count;  // the lanes to trace, at most
+        // Fewer rays than a packet (Embree's one-ray calls, and its packets with none, one or two
         // lanes on, half of all calls in a volpath scene): no packet to gain, and the one-ray
         // path skips the packet's set-up.
         if (on < kPacketMinRays) {
-            if (rays.active && count == kPacketLanes) {
-                // The lanes off as misses in four stores, the lanes on one by one (as
-                // trace_batch_item traces them): the loop below tests and writes every lane.
-                ProductionMode c;
+            if (masked) {  // the lanes off as misses in four stores, only the lanes on traced
                 write_misses8(out, first);
-                for (uint32_t m = active_lane_bits(rays.active + first); m; m &= m - 1) {
+                for (uint32_t m = on_bits; m; m &= m - 1) {
                     const int64_t i = first + lowest_bit(m);
-                    const Hit h = trace_one<Traversal::Wide8, AnyHit, Isect>(bvh, rays.origin(i), rays.direction(i),
-                                                                              rays.t_min(i), rays.t_max(i), c);
-                    out.write(i, h);
-                    totals.hits += uint64_t(h.found());
+                    ProductionMode c;
+                    trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
+                    totals.hits += uint64_t(out.prim[i] >= 0);
                 }
                 totals.rays += uint64_t(kPacketLanes);
                 continue;

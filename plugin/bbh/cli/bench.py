@@ -5,7 +5,7 @@ import argparse
 
 from ..bench import (ARTICLE_BOX_TESTS, ARTICLE_TRAVERSALS, ARTICLE_TRIANGLE_TESTS, TRAVERSAL_LABELS,
                      article_table, run_article_bench)
-from ..core import BUILDERS, TRAVERSALS, BBH
+from ..core import BUILDERS, TRAVERSALS, BBH, isa, isa_compiler
 from ..meshes import ARTICLE_MESHES, named_mesh
 from ..rays import DEFAULT_SEED
 from .output import emit_json, format_table
@@ -192,8 +192,6 @@ def run_throughput(args) -> int:
                                peers=("mitsuba-llvm", "embreex") + (("warp-cpu",) if args.warp else ()),
                                progress=bar, sah_traversal_cost=args.sah_cost)
     ratios = ratio_to(rows)
-    from bbh.core import isa, isa_compiler
-
     if args.json:
         emit_json({"rays": args.rays, "repeats": args.repeats, "isa": isa(), "isa_compiler": isa_compiler(),
                    "rows": [dict(r.to_dict(), ratio_to_mitsuba=ratios.get((r.mesh, r.config))) for r in rows]})
