@@ -449,3 +449,52 @@ def test_packet_benchmark_restores_the_switches():
     assert all(r["packets_mrays_per_s"] > 0 and r["packet_traversal_mrays_per_s"] > 0 and r["one_ray_mrays_per_s"] > 0
                for r in rows)
     assert bbh.core.packets() and interval_packets()
+
+
+def _stiff_rays(v: np.ndarray, n: int, seed: int):
+    """Rays toward the mesh with the inputs that ray_to_frame sorts out: zero, subnormal and huge
+    direction components, NaN and inf, far origins (fast mode's robust fallback), tmax 0, tiny,
+    near the hits and inf."""
+    rng = np.random.default_rng(seed)
+    lo, hi = v.min(0), v.max(0)
+    target = lo + rng.random((n, 3)) * (hi - lo)
+    o = target + rng.normal(size=(n, 3)) * float(np.abs(hi - lo).max())
+    d = target - o
+    kind = np.arange(n) % 9
+    d[kind == 1, rng.integers(0, 3)] = 0.0  # a zero component
+    d[kind == 2] *= 1e-39  # subnormal components
+    d[kind == 3] *= 1e30
+    d[kind == 4, 0] = np.nan
+    o[kind == 5, 1] = np.inf
+    o[kind == 6] += 1e30  # outside the region fast mode serves
+    tmax = np.full(n, np.inf)
+    tmax[kind == 7] = 0.0  # Mitsuba's way of masking a lane
+    tmax[kind == 8] = np.linalg.norm(d[kind == 8], axis=1) * 0.999  # ends near the hits
+    tmax[(kind == 0) & (np.arange(n) % 2 == 0)] = 1e-3
+    d[np.all(d == 0, axis=1)] = (0.0, 0.0, 1.0)
+    return o.astype(np.float32), d.astype(np.float32), tmax.astype(np.float32)
+
+
+@pytest.mark.parametrize("robust", [False, True])
+@pytest.mark.parametrize("any_hit", [False, True])
+def test_sparse_packets_enter_the_frame_as_the_one_ray_path(robust, any_hit, restore_isa):
+    """Groups of eight with one or two lanes on (Embree's sparse packets), and batches ending in one
+    or two rays, take the one-ray path with its own SSE entry into the tree's frame: bitwise the
+    counting mode's hits (the scalar ray_to_frame) on stiff inputs, on every ISA."""
+    v, f = mesh_arrays("bunny")
+    n = 8 * 600 + 2  # the last two rays: a batch's tail of two
+    o, d, tmax = _stiff_rays(v, n, seed=19)
+    lane = np.arange(n)
+    group = lane // 8
+    active = (lane % 8 == group % 8) | ((group % 3 == 0) & (lane % 8 == (group + 5) % 8)) | (lane >= n - 2)
+    bvh = bbh.BBH(v, f, builder="sah")
+    ref = bvh.trace(o, d, traversal="wide8", tmax=tmax, active=active, any_hit=any_hit, robust=robust, counters=True)
+    assert ref.hit.sum() > 50, "some of the valid rays must hit"
+    for name in supported_isas():
+        set_isa(name)
+        got = bvh.trace(o, d, traversal="wide8", tmax=tmax, active=active, any_hit=any_hit, robust=robust)
+        assert_bitwise(got, ref, f"{name} robust={robust} any_hit={any_hit}")
+        tail = bvh.trace(o[-9:], d[-9:], traversal="wide8", tmax=tmax[-9:], any_hit=any_hit, robust=robust)
+        tail_ref = bvh.trace(o[-9:], d[-9:], traversal="wide8", tmax=tmax[-9:], any_hit=any_hit, robust=robust,
+                             counters=True)
+        assert_bitwise(tail, tail_ref, f"{name} tail")

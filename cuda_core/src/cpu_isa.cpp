@@ -15,14 +15,14 @@ namespace {
 
 const IsaEntry& isa_entry(Isa isa) {
     static const IsaEntry table[kIsaCount] = {
-        {"scalar", bbh_isa::trace_range_scalar, bbh_isa::article_range_scalar, bbh_isa::traces_scalar, bbh_isa::compiler_scalar},
-        {"default", bbh_isa::trace_range_default, bbh_isa::article_range_default, bbh_isa::traces_default, bbh_isa::compiler_default},
+        {"scalar", bbh_isa::trace_range_scalar, bbh_isa::trace_packet_scalar, bbh_isa::article_range_scalar, bbh_isa::traces_scalar, bbh_isa::compiler_scalar},
+        {"default", bbh_isa::trace_range_default, bbh_isa::trace_packet_default, bbh_isa::article_range_default, bbh_isa::traces_default, bbh_isa::compiler_default},
 #ifdef BBH_WITH_AVX
-        {"avx2", bbh_isa::trace_range_avx2, bbh_isa::article_range_avx2, bbh_isa::traces_avx2, bbh_isa::compiler_avx2},
-        {"avx512", bbh_isa::trace_range_avx512, bbh_isa::article_range_avx512, bbh_isa::traces_avx512, bbh_isa::compiler_avx512},
+        {"avx2", bbh_isa::trace_range_avx2, bbh_isa::trace_packet_avx2, bbh_isa::article_range_avx2, bbh_isa::traces_avx2, bbh_isa::compiler_avx2},
+        {"avx512", bbh_isa::trace_range_avx512, bbh_isa::trace_packet_avx512, bbh_isa::article_range_avx512, bbh_isa::traces_avx512, bbh_isa::compiler_avx512},
 #else
-        {"avx2", nullptr, nullptr, nullptr, nullptr},
-        {"avx512", nullptr, nullptr, nullptr, nullptr},
+        {"avx2", nullptr, nullptr, nullptr, nullptr, nullptr},
+        {"avx512", nullptr, nullptr, nullptr, nullptr, nullptr},
 #endif
     };
     return table[int(isa)];
@@ -121,6 +121,8 @@ const IsaEntry& isa_for(int traversal) {
     const IsaEntry& e = isa_entry(current_isa());
     return e.traces(traversal) ? e : isa_entry(Isa::Default);
 }
+
+const IsaEntry& current_isa_entry() { return isa_entry(current_isa()); }
 
 const char* isa_compiler() { return isa_entry(current_isa()).compiler(); }
 

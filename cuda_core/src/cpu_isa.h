@@ -13,6 +13,9 @@ namespace bbh_isa {
 
 using TraceRangeFn = void (*)(const void* view, const void* rays, const void* out, const void* opt, int64_t begin,
                               int64_t end, uint64_t* totals);
+// One packet (at most RayPacket::kMaxLanes rays) on the 8-wide traversal in production mode:
+// opt's any_hit, robust, refine_t, interval and packets apply, its traversal and counters not.
+using TracePacketFn = void (*)(const void* view, const void* rays, const void* out, const void* opt);
 using ArticleRangeFn = void (*)(const void* view, uint64_t seed, const float* center, float radius, const void* opt,
                                 int64_t begin, int64_t end, uint64_t* totals);
 // Whether the TU implements a traversal id (the AVX TUs hold only the 8-wide one).
@@ -22,6 +25,7 @@ using CompilerFn = const char* (*)();
 
 #define BBH_ISA_DECLARE(suffix)                                                                              \
     void trace_range_##suffix(const void*, const void*, const void*, const void*, int64_t, int64_t, uint64_t*); \
+    void trace_packet_##suffix(const void*, const void*, const void*, const void*);                          \
     void article_range_##suffix(const void*, uint64_t, const float*, float, const void*, int64_t, int64_t,      \
                                 uint64_t*);                                                                  \
     bool traces_##suffix(int traversal);                                                                     \
@@ -73,6 +77,7 @@ const char* environment_problem();
 struct IsaEntry {
     const char* name;
     bbh_isa::TraceRangeFn trace;
+    bbh_isa::TracePacketFn packet;  // every translation unit traces the 8-wide traversal
     bbh_isa::ArticleRangeFn article;
     bbh_isa::TracesFn traces;
     bbh_isa::CompilerFn compiler;
@@ -81,6 +86,9 @@ struct IsaEntry {
 // The translation unit that traces a traversal (id) under current_isa(): that ISA's, or the
 // default build's for the traversals it leaves out (the AVX ones hold the 8-wide one only).
 const IsaEntry& isa_for(int traversal);
+// The current ISA's translation unit, for the 8-wide traversal (which every one implements):
+// its `packet` entry, without isa_for's question to the unit.
+const IsaEntry& current_isa_entry();
 // The compiler of the current ISA's translation unit.
 const char* isa_compiler();
 

@@ -5,11 +5,17 @@
 // plugin: compiled with the wheel's ABI flags.
 #pragma once
 #include <algorithm>
+#include <cstring>
+#include <type_traits>
+#include <utility>
 #include <tuple>
 #include <vector>
 
 #include <drjit/array.h>
 #include <drjit/jit.h>
+#if defined(__BMI2__)
+#include <immintrin.h>
+#endif
 
 #include "mesh_accel.h"
 
@@ -47,7 +53,15 @@ template <typename FloatP> struct RayLanes {
                                             lanes_of(ray.maxt) };
             for (int c = 0; c < kInputs; ++c) in[c] = place[c];
             // its mask straight into the core's bytes
-            for (size_t i = 0; i < Fixed; ++i) active_lane[i] = mask_lane(mask, i) ? 1 : 0;
+            const uint32_t bits = mask_bits(mask);
+#if defined(__BMI2__)
+            if constexpr (Fixed == 8) {  // one deposit of the eight bits into eight bytes
+                const uint64_t bytes = _pdep_u64(bits, 0x0101010101010101ull);
+                std::memcpy(active_lane, &bytes, sizeof(bytes));
+                return;
+            }
+#endif
+            for (size_t i = 0; i < Fixed; ++i) active_lane[i] = uint8_t(bits >> i & 1u);
         }
     }
 
@@ -77,9 +91,20 @@ template <typename FloatP> struct RayLanes {
         return p;
     }
 
-    template <typename M> static bool mask_lane(const M &mask, size_t i) {
-        if constexpr (dr::is_array_v<M>) return mask.entry(i);
-        else return mask;
+    // A packet's mask as bits (lane i in bit i): one movemask where Dr.Jit's packet has one.
+    template <typename M, typename = void> struct HasBitmask : std::false_type {};
+    template <typename M>
+    struct HasBitmask<M, std::void_t<decltype(std::declval<const M &>().bitmask_())>> : std::true_type {};
+    template <typename M> static uint32_t mask_bits(const M &mask) {
+        if constexpr (HasBitmask<M>::value) {
+            return uint32_t(mask.bitmask_());
+        } else if constexpr (dr::is_array_v<M>) {
+            uint32_t bits = 0;
+            for (size_t i = 0; i < Fixed; ++i) bits |= uint32_t(bool(mask.entry(i))) << i;
+            return bits;
+        } else {
+            return mask ? 1u : 0u;
+        }
     }
 
     // Hits as prim_uv carries them back to Mitsuba: the triangle (-1 on a miss), and a tag of

@@ -157,6 +157,60 @@ inline uint32_t load_packet(const BBHView& bvh, const RayBatch& rays, int64_t fi
     return lanes;
 }
 
+// ray_to_frame (ray_batch.h) of ray i in SSE registers: the same checks and the same exact
+// operations in the same order (products by powers of two, safe_inverse's select and division),
+// so bitwise the same Ray and t_back. For the rays of sparse packets (an Embree call with one or
+// two lanes on), which the scalar version took as long to set up as a short walk.
+inline bool ray_to_frame_sse(int32_t frame_exp, const RayBatch& rays, int64_t i, Ray& ray, float& t_back) {
+    const float tmin = rays.t_min(i);
+    float tmax = rays.t_max(i);
+    const __m128 o = _mm_setr_ps(rays.ox[i], rays.oy[i], rays.oz[i], tmin);  // tmin rides in lane 3
+    const __m128 d = _mm_setr_ps(rays.dx[i], rays.dy[i], rays.dz[i], 0.0f);
+    const __m128 zero = _mm_setzero_ps(), sign = _mm_set1_ps(-0.0f);
+    // ray_is_valid: every component finite (is_finite: x - x == 0), d not zero, tmin < tmax
+    auto valid = [&](__m128 oo, __m128 dd, float lo, float hi) {
+        const __m128 finite = _mm_and_ps(_mm_cmpeq_ps(_mm_sub_ps(oo, oo), zero), _mm_cmpeq_ps(_mm_sub_ps(dd, dd), zero));
+        return _mm_movemask_ps(finite) == 0xF && (_mm_movemask_ps(_mm_cmpneq_ps(dd, zero)) & 7) != 0 && lo < hi;
+    };
+    if (!valid(o, d, tmin, tmax)) return false;
+    tmax = min_f(tmax, kMaxT);
+    const __m128 a = _mm_andnot_ps(sign, d);  // |d| (a -0 component only matters when all are zero)
+    const float ax = _mm_cvtss_f32(a), ay = _mm_cvtss_f32(_mm_shuffle_ps(a, a, 1)),
+                az = _mm_cvtss_f32(_mm_shuffle_ps(a, a, 2));
+    int kt = frame_exp + exponent_of(max_f(ax, max_f(ay, az)));
+    kt = kt < -126 ? -126 : (kt > 126 ? 126 : kt);
+    const float so = pow2f(frame_exp), ts = pow2f(kt);
+    const __m128 o2 = _mm_mul_ps(o, _mm_setr_ps(so, so, so, ts));
+    const __m128 d2 = _mm_mul_ps(d, _mm_set1_ps(pow2f(frame_exp - kt)));
+    const float tmin2 = _mm_cvtss_f32(_mm_shuffle_ps(o2, o2, 3)), tmax2 = tmax * ts;
+    if (!valid(o2, d2, tmin2, tmax2)) return false;
+    // make_ray: safe_inverse of each component (lane 3's zero becomes 1/tiny, unused)
+    const __m128 tiny = _mm_set1_ps(1.17549435e-38f);
+    const __m128 small = _mm_cmplt_ps(_mm_andnot_ps(sign, d2), tiny);
+    const __m128 inv = _mm_div_ps(_mm_set1_ps(1.0f), _mm_blendv_ps(d2, _mm_or_ps(tiny, _mm_and_ps(sign, d2)), small));
+    alignas(16) float ob[4], db[4], ib[4];
+    _mm_store_ps(ob, o2); _mm_store_ps(db, d2); _mm_store_ps(ib, inv);
+    ray = Ray{{ob[0], ob[1], ob[2]}, {db[0], db[1], db[2]}, {ib[0], ib[1], ib[2]}, tmin2, tmax2};
+    t_back = pow2f(-kt);
+    return true;
+}
+
+// trace_batch_item (ray_batch.h) of the 8-wide traversal in production mode, ray i entering the
+// frame through ray_to_frame_sse: bitwise the same hit.
+template <bool AnyHit, class Isect>
+BBH_INLINED void trace_lane(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, int64_t i) {
+    Ray ray;
+    float t_back;
+    if (!rays.is_active(i) || !ray_to_frame_sse(bvh.frame_exp, rays, i, ray, t_back)) {
+        out.write_miss(i);
+        return;
+    }
+    ProductionMode c;
+    Hit h = trace_in_frame<Traversal::Wide8, AnyHit, Isect>(bvh, ray, c);
+    h.t *= t_back;  // exact; a miss keeps kInf
+    out.write(i, h);
+}
+
 // Rays first..first+7 of out written as misses (HitBatch::write_miss) in four vector stores.
 inline void write_misses8(const HitBatch& out, int64_t first) {
     _mm256_storeu_ps(out.t + first, _mm256_set1_ps(kInf));
@@ -363,16 +417,14 @@ void trace_wide8_batch(const BBHView& bvh, const RayBatch& rays, const HitBatch&
                 write_misses8(out, first);
                 for (uint32_t m = on_bits; m; m &= m - 1) {
                     const int64_t i = first + lowest_bit(m);
-                    ProductionMode c;
-                    trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
+                    trace_lane<AnyHit, Isect>(bvh, rays, out, i);
                     totals.hits += uint64_t(out.prim[i] >= 0);
                 }
                 totals.rays += uint64_t(kPacketLanes);
                 continue;
             }
             for (int64_t i = first; i < first + count; ++i) {
-                ProductionMode c;
-                trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
+                trace_lane<AnyHit, Isect>(bvh, rays, out, i);
                 totals.add_ray(out.prim[i] >= 0);
             }
             continue;

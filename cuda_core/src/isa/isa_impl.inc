@@ -66,6 +66,32 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
     });
 }
 
+// One packet of a caller that brings its own threads (the Mitsuba plugin's Embree packets, up to
+// RayPacket::kMaxLanes rays): the 8-wide traversal in production mode, with neither the options'
+// dispatch over every traversal and counter policy nor the totals of trace_range (the plugin
+// counts nothing there: a packet's fixed costs weighed as much as its traversal on small meshes).
+void trace_packet(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt) {
+    auto run = [&](auto A, auto R) {
+        using Isect = IntersectorFor<decltype(R)::value>;
+#if BBH_AVX2
+        if (opt.packets) {
+            CounterTotals unused;
+            trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, 0, rays.count, unused, opt.refine_t, opt.interval);
+            return;
+        }
+#endif
+        for (int64_t i = 0; i < rays.count; ++i) {
+            ProductionMode c;
+            trace_batch_item<Traversal::Wide8, decltype(A)::value, Isect>(bvh, rays, out, i, c);
+        }
+    };
+    if (opt.any_hit) {
+        if (opt.robust) run(Bool<true>{}, Bool<true>{}); else run(Bool<true>{}, Bool<false>{});
+    } else {
+        if (opt.robust) run(Bool<false>{}, Bool<true>{}); else run(Bool<false>{}, Bool<false>{});
+    }
+}
+
 void article_range(const BBHView& bvh, uint64_t seed, Vec3 center, float radius, const TraceOptions& opt,
                    int64_t begin, int64_t end, uint64_t* totals) {
     dispatch_options(opt, [&](auto T, auto A, auto R, auto C) {
@@ -102,6 +128,12 @@ void BBH_ISA_CAT(trace_range_, BBH_ISA_SUFFIX)(const void* view, const void* ray
                             *static_cast<const BBH_ISA_NS::RayBatch*>(rays),
                             *static_cast<const BBH_ISA_NS::HitBatch*>(out),
                             *static_cast<const BBH_ISA_NS::TraceOptions*>(opt), begin, end, totals);
+}
+
+void BBH_ISA_CAT(trace_packet_, BBH_ISA_SUFFIX)(const void* view, const void* rays, const void* out, const void* opt) {
+    BBH_ISA_NS::trace_packet(*static_cast<const BBH_ISA_NS::BBHView*>(view), *static_cast<const BBH_ISA_NS::RayBatch*>(rays),
+                             *static_cast<const BBH_ISA_NS::HitBatch*>(out),
+                             *static_cast<const BBH_ISA_NS::TraceOptions*>(opt));
 }
 
 void BBH_ISA_CAT(article_range_, BBH_ISA_SUFFIX)(const void* view, uint64_t seed, const float* center, float radius,
