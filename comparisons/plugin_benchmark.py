@@ -120,15 +120,16 @@ def _shape(kind: str, params: dict, mesh: dict, **extra) -> dict:
 
 def _grouped(kind: str, params: dict, scene: dict) -> dict:
     """The scene's bbh shapes put in one group BBH, as `bbh render` loads XML scenes
-    (scene_load.group_wrappers), which traces them where their boxes overlap enough to pay."""
+    (scene_load.group_wrappers): these scenes hold nothing else, so the group is their only
+    traced geometry and takes the scene route (grouping "always")."""
     if kind != "bbh":
         return scene
-    from bbh.mitsuba.scene_load import GROUP_ID
+    from bbh.mitsuba.scene_load import GROUP_ID, group_grouping
 
     members = [k for k, v in scene.items() if isinstance(v, dict) and v.get("type") == "bbh"]
     for k in members:
         scene[k]["group_member"] = True
-    scene[GROUP_ID] = {"type": "bbh", **params, "grouping": "auto",
+    scene[GROUP_ID] = {"type": "bbh", **params, "grouping": group_grouping(params.get("scene_route", True)),
                        **{f"_member_{k}": {"type": "ref", "id": k} for k in members}}
     return scene
 

@@ -374,8 +374,15 @@ def test_a_group_is_what_embree_sees_and_its_members_what_the_integrators_see(va
     pi = scene.ray_intersect_preliminary(ray)
     si = scene.ray_intersect(ray)
     if variant.startswith("llvm"):
-        assert bool(dr.all(pi.shape == mi.ShapePtr(by_class["BBHGroup"][0])))
+        # the group is the scene's only traced shape: on the scene route its hits name the member
+        assert "scene route = taken" in str(by_class["BBHGroup"][0])
+        assert bool(dr.all(pi.shape == mi.ShapePtr(_bbh_shape(scene, "obj"))))
         assert bool(dr.all(si.shape == mi.ShapePtr(_bbh_shape(scene, "obj"))))
+        through_embree = _scene("group", scene_route=False)  # Embree calls the group back
+        group = next(s for s in through_embree.shapes() if s.class_name() == "BBHGroup")
+        assert "scene route = not taken" in str(group)
+        assert bool(dr.all(through_embree.ray_intersect_preliminary(ray).shape == mi.ShapePtr(group)))
+        assert bool(dr.all(through_embree.ray_intersect(ray).shape == mi.ShapePtr(_bbh_shape(through_embree, "obj"))))
     else:
         assert pi.shape.class_name() == "BBHGroup" and si.shape.id() == "obj"
     assert "group = yes" in str(_bbh_shape(scene))
@@ -437,13 +444,23 @@ def test_bbh_render_leaves_apart_the_meshes_whose_boxes_overlap_little():
     from bbh.mitsuba.plugin_route import plugin_parts_report
 
     # the icosahedron above a wide floor under a small light: a ray crossing their box crosses
-    # 0.61 of the three boxes
+    # 0.61 of the three boxes. Through Embree (scene_route false, or the scalar variants) the
+    # group leaves them apart; on the scene route (the scene holds nothing else) it traces them.
+    for variant, params in (("llvm_ad_rgb", {"scene_route": False}), ("scalar_rgb", {})):
+        mi.set_variant(variant)
+        _, scene, edits = load_scene(SCENES_DIR / "icosahedron.xml", variant, res=8, spp=2, bbh_shapes=params,
+                                     for_integrators=False)
+        assert edits.grouped == 0 and edits.apart == len(edits.wrapped) == 3
+        assert sorted(int(s.primitive_count()) for s in scene.shapes()) == [0, 1, 1, 1]
+        report = plugin_parts_report(scene, edits, "path", "bbh", "wide8", "sah", False)
+        assert "each traced on its own" in report["mesh BBH"] and report["scene route"].startswith("left out")
+    mi.set_variant("llvm_ad_rgb")
     _, scene, edits = load_scene(SCENES_DIR / "icosahedron.xml", "llvm_ad_rgb", res=8, spp=2, bbh_shapes={},
                                  for_integrators=False)
-    assert edits.grouped == 0 and edits.apart == len(edits.wrapped) == 3
-    assert sorted(int(s.primitive_count()) for s in scene.shapes()) == [0, 1, 1, 1]
-    report = plugin_parts_report(scene, edits, "path", "bbh", "wide8", "sah", False)
-    assert "each traced on its own" in report["mesh BBH"]
+    assert edits.grouped == len(edits.wrapped) == 3 and edits.apart == 0
+    assert sorted(int(s.primitive_count()) for s in scene.shapes()) == [0, 0, 0, 1]
+    assert "scene route = taken" in str(next(s for s in scene.shapes() if s.primitive_count()))
+    assert plugin_parts_report(scene, edits, "path", "bbh", "wide8", "sah", False)["scene route"].startswith("taken")
 
 
 def _instanced_scene(kind: str) -> dict:

@@ -28,7 +28,7 @@ template <typename Float, typename Spectrum>
 class BBHGroup final : public TracedShape<Float, Spectrum> {
 public:
     MI_IMPORT_BASE(TracedShape, m_shape_type, m_is_instance, mark_dirty, initialize, is_tagged, hit_triangle,
-                   m_hit_member, m_hit_local)
+                   m_hit_member, m_hit_local, m_on_route)
     MI_IMPORT_TYPES(ShapePtr)
     using typename Base::ScalarIndex;
     using typename Base::ScalarSize;
@@ -126,7 +126,10 @@ public:
     // No keys of its own: the members list theirs.
     void traverse(TraversalCallback *) override {}
 
-    bool parameters_grad_enabled() const override { return false; }  // the members' silhouettes are sampled
+    bool parameters_grad_enabled() const override {
+        Base::take_scene_route();  // asked once the scene is built (scene_route.h)
+        return false;  // the members' silhouettes are sampled
+    }
 
     // A member moved or changed its faces: the combined tree follows (refit or rebuild, as a
     // shape over one mesh does), with the new box.
@@ -164,7 +167,8 @@ public:
             oss << "," << std::endl
                 << "  nodes = " << m_accel->node_count() << ", depth = " << m_accel->depth()
                 << ", memory = " << m_accel->memory_bytes() << " bytes," << std::endl
-                << "  last update = " << last_update_kind() << ", SAH cost = " << m_accel->sah_cost();
+                << "  last update = " << last_update_kind() << ", SAH cost = " << m_accel->sah_cost() << ","
+                << std::endl << "  scene route = " << (m_on_route ? "taken" : "not taken");
         oss << std::endl << "]";
         return oss.str();
     }
@@ -174,6 +178,9 @@ public:
 
 protected:
     const bbh::MeshAccel &accel() const override { return *m_accel; }
+    std::vector<const typename Base::Base *> traced_members() const override {
+        return std::vector<const typename Base::Base *>(m_members.begin(), m_members.end());
+    }
 
 private:
     // Every member's vertices and faces, one after the other (faces offset to the combined

@@ -84,12 +84,20 @@ BBH-traced mesh (:monosp:`bbh`)
      ``bbh_group.h``): one BBH over all its members' triangles, the only one Embree calls back.
      ``bbh render`` groups the meshes it wraps this way. A member builds a BBH of its own only
      if it is traced on its own. (Default: |false|)
+ * - scene_route
+   - |bool|
+   - Where this shape is a scene's only traced geometry (one group over all its meshes, or a
+     lone shape, and no other shape), llvm variants trace the scene's rays straight through its
+     BBH instead of through Embree's top level and callback (``scene_route.h``); the hits are the
+     same. Scenes with other shapes keep Embree. (Default: |true|)
  * - grouping
    - |string|
    - On a group: ``always`` traces its members through one BBH; ``auto`` does so only where a
      ray crossing the group's box would cross more than one member's box on average (the
      members' box surface areas summed, over the group box's), and otherwise leaves each member
-     to trace itself, as ``bbh render`` asks. (Default: ``always``)
+     to trace itself. ``bbh render`` asks for ``auto`` where the scene holds other geometry and
+     for ``always`` where the group is the scene's only traced shape (``scene_route``: no
+     callback per member box to save). (Default: ``always``)
 
 BSDF, area emitter and media are declared on the ``bbh`` shape (an emitter on the nested mesh is
 refused: Mitsuba would never sample it). The nested mesh is not part of the scene: Embree sees
@@ -112,7 +120,8 @@ mesh; ``is_mesh()`` is true, but the object is no ``mi.Mesh``.
 
 Raw preliminary intersections: Embree keeps only ``t`` and ``prim_uv`` of a user shape, so
 ``scene.ray_intersect_preliminary`` reports ``prim_index`` 0 and carries the triangle in
-``prim_uv.x`` with ``prim_uv.y`` = -1. ``compute_surface_interaction`` takes either that form or
+``prim_uv.x`` with ``prim_uv.y`` = -1. On the scene route (``scene_route``) the hit names the
+shape (a group's: the member) and its triangle in ``prim_index`` as well, ``prim_uv`` as before. ``compute_surface_interaction`` takes either that form or
 Mitsuba's own (``prim_index`` the triangle, ``prim_uv`` its barycentrics), which the projective
 integrators build themselves.
 
@@ -126,7 +135,7 @@ template <typename Float, typename Spectrum>
 class BBHShape final : public TracedShape<Float, Spectrum> {
 public:
     MI_IMPORT_BASE(TracedShape, m_to_world, m_is_instance, m_bsdf, m_emitter, m_interior_medium, m_exterior_medium,
-                   m_shape_type, m_discontinuity_types, initialize, mark_dirty, is_tagged, hit_triangle)
+                   m_shape_type, m_discontinuity_types, initialize, mark_dirty, is_tagged, hit_triangle, m_on_route)
     MI_IMPORT_TYPES(Mesh, BSDF, Medium)
     using typename Base::ScalarIndex;
     using typename Base::ScalarSize;
@@ -261,7 +270,10 @@ public:
                                                      Mask active) const override {
         return ours(m_mesh->sample_precomputed_silhouette(viewpoint, sample1, sample2, active));
     }
-    bool parameters_grad_enabled() const override { return m_mesh->parameters_grad_enabled(); }
+    bool parameters_grad_enabled() const override {
+        Base::take_scene_route();  // asked once the scene is built (scene_route.h)
+        return m_mesh->parameters_grad_enabled();
+    }
 
     // The mesh's silhouette sampling reads its BSDF's flags: it keeps this shape's BSDF.
     void set_bsdf(BSDF *bsdf) override {
@@ -337,7 +349,8 @@ public:
                 << ", memory = " << m_accel->memory_bytes() << " bytes," << std::endl
                 << "  last update = "
                 << (m_last_update.seconds == 0.0 ? "none" : m_last_update.rebuilt ? "rebuilt" : "refitted")
-                << ", SAH cost = " << m_accel->sah_cost() << std::endl;
+                << ", SAH cost = " << m_accel->sah_cost() << "," << std::endl
+                << "  scene route = " << (m_on_route ? "taken" : "not taken") << std::endl;
         else
             oss << "  own BBH = not built (never traced on its own)" << std::endl;
         if (m_group)
@@ -634,6 +647,18 @@ ref<Object> refuse_cuda(void *, const Properties &) {
 }
 
 using LLVMFloat = dr::DiffArray<JitBackend::LLVM, float>;
+
+// The scene route's access to Scene::m_accel (scene_route.h), for the llvm variants.
+template struct SceneAccelMemberOf<SceneAccelMember<LLVMFloat, Color<LLVMFloat, 3>>,
+                                   &Scene<LLVMFloat, Color<LLVMFloat, 3>>::m_accel>;
+template struct SceneAccelMemberOf<SceneAccelMember<LLVMFloat, Color<LLVMFloat, 1>>,
+                                   &Scene<LLVMFloat, Color<LLVMFloat, 1>>::m_accel>;
+template struct SceneAccelMemberOf<SceneAccelMember<LLVMFloat, MuellerMatrix<Color<LLVMFloat, 1>>>,
+                                   &Scene<LLVMFloat, MuellerMatrix<Color<LLVMFloat, 1>>>::m_accel>;
+template struct SceneAccelMemberOf<SceneAccelMember<LLVMFloat, Spectrum<LLVMFloat, 4>>,
+                                   &Scene<LLVMFloat, Spectrum<LLVMFloat, 4>>::m_accel>;
+template struct SceneAccelMemberOf<SceneAccelMember<LLVMFloat, MuellerMatrix<Spectrum<LLVMFloat, 4>>>,
+                                   &Scene<LLVMFloat, MuellerMatrix<Spectrum<LLVMFloat, 4>>>::m_accel>;
 
 extern "C" MI_EXPORT void init_plugin(std::string_view name, PluginRegisterFn fn) {
     const ObjectType type = ObjectType::Shape;

@@ -51,6 +51,12 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
                              f"({tris} triangles), builder {builder}, traversal {traversal}{grouped}")
     elif not edits.own_bbh:
         parts["mesh BBH"] = "left out: the scene has no meshes"
+    if accel == "bbh" and (edits.wrapped or edits.own_bbh):
+        routed = any("scene route = taken" in str(s) for s in scene.shapes() if s.class_name() in (BBH_SHAPE_CLASS, "BBHGroup"))
+        parts["scene route"] = ("taken: the scene's rays go straight to its one BBH, past Embree "
+                                "(plugin/mitsuba_cpp/scene_route.h)" if routed else
+                                "left out: Embree's top level joins the scene's shapes (it holds other geometry, "
+                                "several traced bbh shapes, instances, or a variant other than llvm)")
     if edits.own_bbh:
         own = (f"kept as written: {len(edits.own_bbh)} ({', '.join(edits.own_bbh)}), traced by the BBH with "
                "their own parameters")

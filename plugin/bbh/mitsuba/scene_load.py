@@ -8,8 +8,11 @@
   (their nested meshes, parameters and BSDFs untouched).
 - `group_wrappers`: the bbh shapes a scene's meshes became are traced through one BBH over all
   their triangles (a group, plugin/mitsuba_cpp/bbh_group.h), so that Embree calls back once per
-  ray where it would enter every mesh's box; each keeps its BSDF, emitter, media and keys. The
-  group forms only where the meshes' boxes overlap enough for that to pay (grouping "auto").
+  ray where it would enter every mesh's box; each keeps its BSDF, emitter, media and keys. In a
+  scene of nothing but the wrapped meshes (llvm variants) the group then is the scene's only
+  traced geometry and its rays skip Embree altogether (the scene route,
+  plugin/mitsuba_cpp/scene_route.h): the group always forms. Elsewhere it forms only where the
+  meshes' boxes overlap enough for that to pay (grouping "auto").
 - film size and sample count overrides that work on every scene, not only on scenes that size
   their film with `$res`.
 
@@ -65,31 +68,38 @@ def _parents(nodes, mi) -> dict:
     return parents
 
 
-def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False, group: bool = True) -> SceneEdits:
+def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False, group: bool = True,
+                scene_route: bool = False) -> SceneEdits:
     """Rewrites the resolved parser state in place (after transform_all, before instantiate).
     keep_builtin: rectangles and cubes stay Mitsuba's own meshes. group: the scene's wrappers
-    are traced through one group BBH (group_wrappers)."""
+    are traced through one group BBH (group_wrappers). scene_route: the variant can take the
+    scene route (llvm), which a scene of wrapped meshes alone then takes through its group."""
     nodes = state.nodes
     parents = _parents(nodes, mi)
     moved_types = (mi.ObjectType.BSDF, mi.ObjectType.Emitter, mi.ObjectType.Medium)
     edits = SceneEdits()
     groups = {}  # (parent, bsdf index) -> (bbh node index, its mesh ids), for mergeable meshes
     scene_wrappers = {}  # scene node index -> the wrappers it holds directly
+    other_geometry = False  # shapes the wrappers' group cannot trace: Embree's top level joins them
     for i in range(len(nodes)):
         node = nodes[i]
         if node.type != mi.ObjectType.Shape:
             continue
         plugin = node.props.plugin_name()
         if plugin == "bbh":
+            other_geometry = True
             continue  # the scene's own bbh shape (own_bbh_shapes): kept as written
         if plugin not in MESH_PLUGINS or (keep_builtin and plugin in MERGEABLE_PLUGINS):
             if plugin not in ("shapegroup", "instance", "bbh"):
                 edits.native_shapes.append(plugin)
+            other_geometry = True
             continue
         owners = [(p, k) for p, k in parents.get(i, []) if nodes[p].type in (mi.ObjectType.Scene, mi.ObjectType.Shape)]
         if len(owners) != 1:
+            other_geometry = True
             continue  # referenced from several places (or none): leave it to Mitsuba
         if nodes[owners[0][0]].props.plugin_name() == "bbh":
+            other_geometry = True
             continue  # the mesh of the scene's own bbh shape: that shape is kept as it is
         parent, key = owners[0]
         mesh_props = node.props
@@ -130,10 +140,20 @@ def wrap_meshes(mi, state, shape_params: dict, keep_builtin: bool = False, group
         edits.wrapped.append((mesh_id, members))
         if nodes[parent].type == mi.ObjectType.Scene:
             scene_wrappers.setdefault(parent, []).append(new_index)
+        else:
+            other_geometry = True  # inside a shapegroup: instanced
     if group:
+        grouping = group_grouping(scene_route and not other_geometry and len(scene_wrappers) == 1)
         for scene, wrappers in scene_wrappers.items():
-            edits.grouped += group_wrappers(mi, nodes, scene, wrappers, shape_params)
+            edits.grouped += group_wrappers(mi, nodes, scene, wrappers, shape_params, grouping)
     return edits
+
+
+def group_grouping(routed: bool) -> str:
+    """The group's grouping: "always" where the group will be the scene's only traced geometry
+    on the scene route (no callback per box entered, so one tree over all the meshes always
+    pays), else "auto" (bbh_group.h)."""
+    return "always" if routed else "auto"
 
 
 # The group's id: its shape has no keys of its own (mi.traverse lists the members').
@@ -146,7 +166,7 @@ def group_traces(shape) -> bool:
     return shape.class_name() == "BBHGroup" and shape.primitive_count() > 0
 
 
-def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict) -> int:
+def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict, grouping: str = "auto") -> int:
     """Adds to the scene node one bbh shape grouping `wrappers` (bbh shape nodes it holds), which
     then report no primitive to Embree (group_member): the group traces their triangles, if
     their boxes overlap enough for that to pay (grouping "auto", bbh_group.h), and otherwise
@@ -161,7 +181,7 @@ def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict) ->
     props.set_id(GROUP_ID)
     for name, value in shape_params.items():
         props[name] = value
-    props["grouping"] = "auto"  # only where rays cross several members' boxes (bbh_group.h)
+    props["grouping"] = grouping
     for w in wrappers:
         member = nodes[w].props
         member["group_member"] = True
@@ -245,7 +265,8 @@ def _parse_edit_instantiate(mi, path, config, defines, res, spp, bbh_shapes, kee
     mi.parser.transform_all(config, state)
     edits.own_bbh = own_bbh_shapes(mi, state)  # before the wrappers join them
     if bbh_shapes is not None:
-        wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin, group=group_meshes)
+        routable = config.variant.startswith("llvm_") and bool(bbh_shapes.get("scene_route", True))
+        wrapped = wrap_meshes(mi, state, bbh_shapes, keep_builtin, group=group_meshes, scene_route=routable)
         edits.wrapped, edits.native_shapes, edits.grouped = wrapped.wrapped, wrapped.native_shapes, wrapped.grouped
     # instantiate() does not add the scene's folder to the resolver as load_file does: the caller did.
     scene = mi.parser.instantiate(config, state)
