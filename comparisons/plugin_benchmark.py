@@ -189,6 +189,8 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
         rows.append({"scene": sc.name, "res": f"{film[0]}x{film[1]}", "spp": sc.spp,
                      "bbh_shapes": sum(s.class_name() == "BBHShape" for s in loaded["bbh"].shapes()),
                      "grouped": any(group_traces(s) for s in loaded["bbh"].shapes()),
+                     "scene_route": any("scene route = taken" in str(s) for s in loaded["bbh"].shapes()
+                                        if s.class_name() in ("BBHShape", "BBHGroup")),
                      "mesh_seconds": med["mesh"], "bbh_seconds": med["bbh"], "ratio": med["bbh"] / med["mesh"]})
         del loaded
     geo = math.exp(statistics.fmean(math.log(r["ratio"]) for r in rows)) if rows else float("nan")
@@ -253,7 +255,8 @@ def main(argv=None) -> int:
     if a.json:
         emit_json(out)
         return 0
-    rows = [[r["scene"], r["res"], r["spp"], f"{r['bbh_shapes']}" + (" (grouped)" if r["grouped"] else ""),
+    rows = [[r["scene"], r["res"], r["spp"], f"{r['bbh_shapes']}" + (" (grouped)" if r["grouped"] else "")
+             + (", routed" if r.get("scene_route") else ""),
              f"{r['mesh_seconds']:.3f}", f"{r['bbh_seconds']:.3f}", f"{r['ratio']:.2f}"] for r in out["rows"]]
     rows.append(["geometric mean", "", "", "", "", "", f"{out['geometric_mean_ratio']:.2f}"])
     print(format_table(["scene", "film", "spp", "bbh shapes", "Mitsuba's meshes s", "bbh shapes s", "bbh / Mitsuba"],

@@ -43,3 +43,17 @@ def test_the_builder_reaches_every_bbh_shape(tmp_path, name):
 def test_an_unknown_builder_is_refused():
     with pytest.raises(SystemExit):
         plugin_benchmark.main(["--builder", "kdtree", "--scenes", "icosahedron"])
+
+
+@pytest.mark.parametrize("name, routed", [("bunny_direct", True), ("icosahedron", True), ("instancing", False)])
+def test_scenes_of_bbh_shapes_alone_take_the_scene_route(tmp_path, name, routed):
+    """The scenes whose every shape is a bbh shape are traced past Embree (scene_route.h);
+    the instancing scene keeps Embree, whose top level joins its instances."""
+    import mitsuba as mi
+
+    (scene,) = plugin_benchmark.parse_scenes(name)
+    small = plugin_benchmark.BenchScene(scene.name, 16, 4, scene.xml, scene.integrator)
+    mi.set_variant("llvm_ad_rgb")
+    s = plugin_benchmark.load(mi, small, "bbh", tmp_path)
+    assert any("scene route = taken" in str(sh) for sh in s.shapes()
+               if sh.class_name() in ("BBHShape", "BBHGroup")) == routed

@@ -184,6 +184,30 @@ template <typename P> void store_where(void *rays, int column, const dr::mask_t<
     dr::store(at, dr::select(hit, value, dr::load<P>(at)));
 }
 
+// What both entry points do first: find the scene's route (a scene off it goes to Embree's own
+// entry point) and the lanes that may hit its shape.
+template <typename Shape, int W> struct RoutedCall {
+    const Route *route = nullptr;
+    const Shape *shape = nullptr;
+    const float *rays = nullptr;
+    dr::mask_t<dr::Packet<float, W>> lanes;
+    uint8_t active[W];
+
+    // False: the call is done (Embree traced it, or no lane can hit the shape).
+    bool begin(const std::atomic<EntryPoint> &embree, const int *valid, void *scene, void *context, void *ray_data) {
+        route = find(scene);
+        if (!route) {
+            embree.load(std::memory_order_relaxed)(valid, scene, context, ray_data);
+            return false;
+        }
+        shape = static_cast<const Shape *>(route->shape);
+        rays = static_cast<const float *>(ray_data);
+        lanes = lanes_in_box<W>(valid, rays, shape->bbox());
+        return dr::any(lanes);
+    }
+    bbh::RayPacket packet() { return scene_route::packet<W>(rays, lanes, active); }
+};
+
 // rtcIntersectW's part on the route: closest hits in the form a bbh shape reads (traced_shape.h:
 // the triangle in u, the tag -1 in v) and naming it as Mitsuba names a mesh's hit: geomID the
 // shape's index in the scene and primID its triangle. A group's hit names the member and the
@@ -194,18 +218,14 @@ template <typename Shape, int W> void intersect(const int *valid, void *scene, v
     using FloatP = dr::Packet<float, W>;
     using Int32P = dr::Packet<int32_t, W>;
     using UInt32P = dr::Packet<uint32_t, W>;
-    const Route *route = find(scene);
-    if (!route)
-        return g_embree_intersect[W].load(std::memory_order_relaxed)(valid, scene, context, rayhit);
-    const Shape *shape = static_cast<const Shape *>(route->shape);
-    const float *rays = static_cast<const float *>(rayhit);
-    const auto lanes = lanes_in_box<W>(valid, rays, shape->bbox());
-    if (dr::none(lanes))
+    RoutedCall<Shape, W> call;
+    if (!call.begin(g_embree_intersect[W], valid, scene, context, rayhit))
         return;
+    const Route *route = call.route;
+    const Shape *shape = call.shape;
     alignas(64) float t[W], u[W], v[W];
     alignas(64) int32_t prim[W];
-    uint8_t active[W];
-    shape->traced_accel().intersect(packet<W>(rays, lanes, active), bbh::PacketHits{ t, u, v, prim });
+    shape->traced_accel().intersect(call.packet(), bbh::PacketHits{ t, u, v, prim });
     const Int32P k = dr::load<Int32P>(prim);
     const dr::mask_t<Int32P> hit_i = k >= 0;
     const dr::mask_t<FloatP> hit = dr::reinterpret_array<dr::mask_t<FloatP>>(hit_i);
@@ -228,17 +248,11 @@ template <typename Shape, int W> void intersect(const int *valid, void *scene, v
 template <typename Shape, int W> void occluded(const int *valid, void *scene, void *context, void *ray) {
     using FloatP = dr::Packet<float, W>;
     using Int32P = dr::Packet<int32_t, W>;
-    const Route *route = find(scene);
-    if (!route)
-        return g_embree_occluded[W].load(std::memory_order_relaxed)(valid, scene, context, ray);
-    const Shape *shape = static_cast<const Shape *>(route->shape);
-    const float *rays = static_cast<const float *>(ray);
-    const auto lanes = lanes_in_box<W>(valid, rays, shape->bbox());
-    if (dr::none(lanes))
+    RoutedCall<Shape, W> call;
+    if (!call.begin(g_embree_occluded[W], valid, scene, context, ray))
         return;
     alignas(64) int32_t prim[W];
-    uint8_t active[W];
-    shape->traced_accel().occluded(packet<W>(rays, lanes, active), prim);
+    call.shape->traced_accel().occluded(call.packet(), prim);
     const dr::mask_t<FloatP> hit = dr::reinterpret_array<dr::mask_t<FloatP>>(dr::load<Int32P>(prim) >= 0);
     store_where(ray, TFar, hit, FloatP(-std::numeric_limits<float>::infinity()));
 }
