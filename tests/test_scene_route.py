@@ -18,11 +18,7 @@ mi.set_log_level(mi.LogLevel.Error)
 T = mi.ScalarTransform4f
 
 
-@pytest.fixture(autouse=True)
-def llvm():
-    mi.set_variant("llvm_ad_rgb")
-    yield
-    mi.set_variant("llvm_ad_rgb")
+pytestmark = pytest.mark.usefixtures("llvm_variant")
 
 
 def _scene(route: bool, group: bool = True, extra: dict | None = None, spp: int = 4):

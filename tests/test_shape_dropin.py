@@ -26,11 +26,7 @@ mi.set_log_level(mi.LogLevel.Error)
 T = mi.ScalarTransform4f
 
 
-@pytest.fixture(autouse=True)
-def llvm():
-    mi.set_variant("llvm_ad_rgb")
-    yield
-    mi.set_variant("llvm_ad_rgb")
+pytestmark = pytest.mark.usefixtures("llvm_variant")
 
 
 def _scene(kind: str, integrator=None, res=16, spp=8, textured_light=False, **bbh_params):
