@@ -160,3 +160,43 @@ def test_geometry_gradients_are_embree_s():
     # the same hits and interactions; the reverse pass scatter-adds the lanes' gradients into
     # each vertex in whatever order the threads reach them (a few ulps between any two runs)
     np.testing.assert_allclose(grads[0], grads[1], rtol=1e-6, atol=1e-6)
+
+
+WIDTH_CHECK = """
+import ctypes, os, sys
+import numpy as np
+import bbh.mitsuba
+import drjit as dr, mitsuba as mi
+core = ctypes.CDLL(os.path.join(os.path.dirname(dr.__file__), "libdrjit-core.so"))
+set_target = core._Z19jit_llvm_set_targetPKcS0_j  # drjit-core's C++ jit_llvm_set_target (drjit 1.5.0)
+set_target.argtypes = [ctypes.c_char_p, ctypes.c_char_p, ctypes.c_uint32]
+width = core._Z21jit_llvm_vector_widthv
+width.restype = ctypes.c_uint32
+mi.set_variant("llvm_ad_rgb")
+set_target(b"haswell", b"+avx,+avx2,+fma,+f16c,+bmi,+bmi2,+sse4.2", int(sys.argv[1]))
+assert width() == int(sys.argv[1])
+sys.path.insert(0, sys.argv[2])
+import test_scene_route as t
+for group in (True, False):
+    routed, embree = t._scene(True, group), t._scene(False, group)
+    assert t._routed(routed) and not t._routed(embree)
+    ray = t._rays()
+    t._assert_same_hits(t._hits(routed, ray), t._hits(embree, ray), routed, embree)
+routed, embree = t._scene(True, spp=16), t._scene(False, spp=16)
+assert np.array_equal(np.array(mi.render(routed, seed=5)), np.array(mi.render(embree, seed=5)))
+print("ok")
+"""
+
+
+@pytest.mark.parametrize("width", [4, 16])
+def test_other_dr_jit_widths_take_the_route_with_embree_s_hits(width):
+    """Dr.Jit's llvm width decides which Embree entry points a scene holds (16 lanes on AVX-512
+    machines): the route's 4- and 16-lane entry points, checked here by setting the width (in a
+    process of its own: the width is global)."""
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    run = subprocess.run([sys.executable, "-c", WIDTH_CHECK, str(width), str(Path(__file__).parent)],
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0 and run.stdout.strip().endswith("ok"), run.stderr[-2000:]
