@@ -168,7 +168,7 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
     import drjit as dr
     import mitsuba as mi
 
-    from bbh.mitsuba.scene_load import group_traces
+    from bbh.mitsuba.scene_load import group_traces, takes_scene_route
 
     mi.set_variant("llvm_ad_rgb")
     mi.set_log_level(mi.LogLevel.Error)
@@ -189,8 +189,7 @@ def run(scenes=SCENES, repeats: int = 3, work: Path | None = None, progress=None
         rows.append({"scene": sc.name, "res": f"{film[0]}x{film[1]}", "spp": sc.spp,
                      "bbh_shapes": sum(s.class_name() == "BBHShape" for s in loaded["bbh"].shapes()),
                      "grouped": any(group_traces(s) for s in loaded["bbh"].shapes()),
-                     "scene_route": any("scene route = taken" in str(s) for s in loaded["bbh"].shapes()
-                                        if s.class_name() in ("BBHShape", "BBHGroup")),
+                     "scene_route": takes_scene_route(loaded["bbh"]),
                      "mesh_seconds": med["mesh"], "bbh_seconds": med["bbh"], "ratio": med["bbh"] / med["mesh"]})
         del loaded
     geo = math.exp(statistics.fmean(math.log(r["ratio"]) for r in rows)) if rows else float("nan")

@@ -54,6 +54,6 @@ def test_scenes_of_bbh_shapes_alone_take_the_scene_route(tmp_path, name, routed)
     (scene,) = plugin_benchmark.parse_scenes(name)
     small = plugin_benchmark.BenchScene(scene.name, 16, 4, scene.xml, scene.integrator)
     mi.set_variant("llvm_ad_rgb")
-    s = plugin_benchmark.load(mi, small, "bbh", tmp_path)
-    assert any("scene route = taken" in str(sh) for sh in s.shapes()
-               if sh.class_name() in ("BBHShape", "BBHGroup")) == routed
+    from bbh.mitsuba.scene_load import takes_scene_route
+
+    assert takes_scene_route(plugin_benchmark.load(mi, small, "bbh", tmp_path)) == routed

@@ -12,7 +12,7 @@ import bbh.mitsuba  # noqa: F401  (makes the plugin loadable)
 import drjit as dr
 import mitsuba as mi
 
-from bbh.mitsuba.scene_load import GROUP_ID
+from bbh.mitsuba.scene_load import GROUP_ID, takes_scene_route
 
 mi.set_log_level(mi.LogLevel.Error)
 T = mi.ScalarTransform4f
@@ -44,7 +44,7 @@ def _scene(route: bool, group: bool = True, extra: dict | None = None, spp: int 
 
 
 def _routed(scene) -> bool:
-    return any("scene route = taken" in str(s) for s in scene.shapes())
+    return takes_scene_route(scene)
 
 
 def _rays(n: int = 4096, seed: int = 3):

@@ -73,12 +73,18 @@ CounterTotals sum(const std::vector<SlotTotals>& slots) {
     return s;
 }
 
-// Rays [begin, end) through the ISA translation unit that traces opt's traversal.
-CounterTotals trace_range(const IsaEntry& isa, const BBHView& bvh, const RayBatch& rays, const HitBatch& out,
-                          const TraceOptions& opt, int64_t begin, int64_t end) {
+// opt with the process's packet switches (bbh.core.set_packets, set_interval_packets) applied.
+TraceOptions with_packet_switches(const TraceOptions& opt) {
     TraceOptions o = opt;
     o.packets = opt.packets && packets_enabled();
     o.interval = opt.interval && interval_packets_enabled();
+    return o;
+}
+
+// Rays [begin, end) through the ISA translation unit that traces opt's traversal.
+CounterTotals trace_range(const IsaEntry& isa, const BBHView& bvh, const RayBatch& rays, const HitBatch& out,
+                          const TraceOptions& opt, int64_t begin, int64_t end) {
+    const TraceOptions o = with_packet_switches(opt);
     uint64_t t[4] = {0, 0, 0, 0};
     isa.trace(&bvh, &rays, &out, &o, begin, end, t);
     return CounterTotals{t[0], t[1], t[2], t[3]};
@@ -88,6 +94,11 @@ CounterTotals trace_range(const IsaEntry& isa, const BBHView& bvh, const RayBatc
 
 CounterTotals trace_serial(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt) {
     return trace_range(isa_for(int(opt.traversal)), bvh, rays, out, opt, 0, rays.count);
+}
+
+void trace_packet_serial(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt) {
+    const TraceOptions o = with_packet_switches(opt);
+    current_isa_entry().packet(&bvh, &rays, &out, &o);
 }
 
 CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,

@@ -42,6 +42,12 @@ CounterTotals trace_cpu(const BBHView& bvh, const RayBatch& rays, const HitBatch
 // rays.active as the packet's mask; inactive lanes are written as misses and cost nothing).
 CounterTotals trace_serial(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt);
 
+// trace_serial for the 8-wide traversal in production mode (opt's traversal and counters are
+// not read): straight into the current ISA unit's packet entry, without the dispatch over every
+// traversal and counter policy and without totals (a call's fixed costs weigh as much as its
+// traversal on small meshes).
+void trace_packet_serial(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt);
+
 struct ArticleBench {
     CounterTotals totals;
     double seconds = 0.0;

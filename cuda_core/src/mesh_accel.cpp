@@ -113,12 +113,8 @@ struct MeshAccel::Impl {
         TraceOptions o = options;
         o.any_hit = any_hit;
         o.refine_t = !any_hit;  // occluded() reads only whether a ray hits
-        if (options.traversal == Traversal::Wide8 && !options.counters) {
-            // The scenes' default: straight into the ISA unit's packet entry (a call's fixed costs
-            // weigh as much as its traversal on small meshes).
-            o.packets = packets_enabled();
-            o.interval = interval_packets_enabled();
-            current_isa_entry().packet(&view, &batch, &out, &o);
+        if (options.traversal == Traversal::Wide8 && !options.counters) {  // the scenes' default
+            trace_packet_serial(view, batch, out, o);
             return;
         }
         const CounterTotals totals = trace_serial(view, batch, out, o);

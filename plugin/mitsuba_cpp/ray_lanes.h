@@ -53,16 +53,20 @@ template <typename FloatP> struct RayLanes {
                                             lanes_of(ray.maxt) };
             for (int c = 0; c < kInputs; ++c) in[c] = place[c];
             // its mask straight into the core's bytes
-            const uint32_t bits = mask_bits(mask);
-#if defined(__BMI2__)
-            if constexpr (Fixed == 8) {  // one deposit of the eight bits into eight bytes
-                const uint64_t bytes = _pdep_u64(bits, 0x0101010101010101ull);
-                std::memcpy(active_lane, &bytes, sizeof(bytes));
-                return;
-            }
-#endif
-            for (size_t i = 0; i < Fixed; ++i) active_lane[i] = uint8_t(bits >> i & 1u);
+            lane_bytes<Fixed>(mask_bits(mask), active_lane);
         }
+    }
+
+    // Mask bits (lane i in bit i) as the core's lane bytes (RayPacket::active), n lanes.
+    template <size_t N> static void lane_bytes(uint32_t bits, uint8_t *bytes) {
+#if defined(__BMI2__)
+        if constexpr (N == 8) {  // one deposit of the eight bits into eight bytes
+            const uint64_t deposited = _pdep_u64(bits, 0x0101010101010101ull);
+            std::memcpy(bytes, &deposited, sizeof(deposited));
+            return;
+        }
+#endif
+        for (size_t i = 0; i < N; ++i) bytes[i] = uint8_t(bits >> i & 1u);
     }
 
     // The lanes of one column of an Embree packet (or the one value of a scalar ray), where

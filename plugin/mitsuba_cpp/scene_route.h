@@ -27,7 +27,6 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
-#include <cstring>
 #include <atomic>
 #include <cstdint>
 #include <limits>
@@ -114,8 +113,8 @@ inline bool add(const void *key, const void *shape, uint32_t geom_id, std::vecto
     return true;
 }
 
-// A traced shape is destroyed: its scenes leave the route (their kernels went back to Embree's
-// entry points: the scene is being destroyed too, or its accel was rebuilt without the shape).
+// A traced shape is destroyed: its scenes leave the route (a scene holds its shapes, so it is
+// being destroyed too; a call that still came would go to Embree's entry point).
 inline void remove_shape(const void *shape) {
     std::lock_guard<std::mutex> guard(g_route_mutex);
     const int end = g_route_end.load(std::memory_order_relaxed);
@@ -159,16 +158,8 @@ template <int W> dr::mask_t<dr::Packet<float, W>> lanes_in_box(const int *valid,
 // The rays of an Embree call as the core's packet, read in place; `active` the lanes to trace.
 template <int W> bbh::RayPacket packet(const float *rays, const dr::mask_t<dr::Packet<float, W>> &lanes,
                                        uint8_t (&active)[W]) {
-    const uint32_t bits = RayLanes<dr::Packet<float, W>>::mask_bits(lanes);
-#if defined(__BMI2__)
-    if constexpr (W == 8) {  // one deposit of the eight bits into eight bytes
-        const uint64_t bytes = _pdep_u64(bits, 0x0101010101010101ull);
-        std::memcpy(active, &bytes, sizeof(bytes));
-    } else
-#endif
-    {
-        for (int i = 0; i < W; ++i) active[i] = uint8_t(bits >> i & 1u);
-    }
+    using Lanes = RayLanes<dr::Packet<float, W>>;
+    Lanes::template lane_bytes<W>(Lanes::mask_bits(lanes), active);
     bbh::RayPacket p;
     p.count = W;
     p.ox = rays + OrgX * W; p.oy = rays + OrgY * W; p.oz = rays + OrgZ * W;

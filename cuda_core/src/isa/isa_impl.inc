@@ -35,6 +35,24 @@ void to_array(const CounterTotals& t, uint64_t* out) {
     out[0] += t.rays; out[1] += t.hits; out[2] += t.box_tests; out[3] += t.tri_tests;
 }
 
+// Production queries on the 8-wide traversal, rays [begin, end): coherent groups of rays as
+// packets where opt.packets (wide8_batch.h, AVX units), else ray by ray.
+template <bool AnyHit, class Isect>
+void trace_wide8_production(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
+                            int64_t begin, int64_t end, CounterTotals& local) {
+#if BBH_AVX2
+    if (opt.packets) {
+        trace_wide8_batch<AnyHit, Isect>(bvh, rays, out, begin, end, local, opt.refine_t, opt.interval);
+        return;
+    }
+#endif
+    for (int64_t i = begin; i < end; ++i) {
+        ProductionMode c;
+        trace_batch_item<Traversal::Wide8, AnyHit, Isect>(bvh, rays, out, i, c);
+        add(local, c, out.prim[i] >= 0);
+    }
+}
+
 void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt,
                  int64_t begin, int64_t end, uint64_t* totals) {
     dispatch_options(opt, [&](auto T, auto A, auto R, auto C) {
@@ -42,16 +60,11 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
             using Isect = IntersectorFor<decltype(R)::value>;
             using Counter = CounterFor<decltype(C)::value>;
             CounterTotals local;
-#if BBH_AVX2
-            // Production queries: coherent groups of rays as packets (wide8_batch.h).
             if constexpr (decltype(T)::value == Traversal::Wide8 && !decltype(C)::value) {
-                if (opt.packets) {
-                    trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, begin, end, local, opt.refine_t, opt.interval);
-                    to_array(local, totals);
-                    return;
-                }
+                trace_wide8_production<decltype(A)::value, Isect>(bvh, rays, out, opt, begin, end, local);
+                to_array(local, totals);
+                return;
             }
-#endif
             for (int64_t i = begin; i < end; ++i) {
                 Counter c;
                 trace_batch_item<decltype(T)::value, decltype(A)::value, Isect>(bvh, rays, out, i, c);
@@ -72,18 +85,9 @@ void trace_range(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, 
 // counts nothing there: a packet's fixed costs weighed as much as its traversal on small meshes).
 void trace_packet(const BBHView& bvh, const RayBatch& rays, const HitBatch& out, const TraceOptions& opt) {
     auto run = [&](auto A, auto R) {
-        using Isect = IntersectorFor<decltype(R)::value>;
-#if BBH_AVX2
-        if (opt.packets) {
-            CounterTotals unused;
-            trace_wide8_batch<decltype(A)::value, Isect>(bvh, rays, out, 0, rays.count, unused, opt.refine_t, opt.interval);
-            return;
-        }
-#endif
-        for (int64_t i = 0; i < rays.count; ++i) {
-            ProductionMode c;
-            trace_batch_item<Traversal::Wide8, decltype(A)::value, Isect>(bvh, rays, out, i, c);
-        }
+        CounterTotals unused;
+        trace_wide8_production<decltype(A)::value, IntersectorFor<decltype(R)::value>>(bvh, rays, out, opt, 0,
+                                                                                       rays.count, unused);
     };
     if (opt.any_hit) {
         if (opt.robust) run(Bool<true>{}, Bool<true>{}); else run(Bool<true>{}, Bool<false>{});

@@ -6,7 +6,7 @@ parts report of what such a render used."""
 from __future__ import annotations
 
 from .loading import load_scene
-from .scene_load import MERGEABLE_PLUGINS
+from .scene_load import MERGEABLE_PLUGINS, takes_scene_route
 from .scene_parts import BBH_SHAPE_CLASS
 from .timed_render import RenderResult, channel_names, timed_render
 
@@ -52,9 +52,8 @@ def plugin_parts_report(scene, edits, name, accel, traversal, builder, robust) -
     elif not edits.own_bbh:
         parts["mesh BBH"] = "left out: the scene has no meshes"
     if accel == "bbh" and (edits.wrapped or edits.own_bbh):
-        routed = any("scene route = taken" in str(s) for s in scene.shapes() if s.class_name() in (BBH_SHAPE_CLASS, "BBHGroup"))
         parts["scene route"] = ("taken: the scene's rays go straight to its one BBH, past Embree "
-                                "(plugin/mitsuba_cpp/scene_route.h)" if routed else
+                                "(plugin/mitsuba_cpp/scene_route.h)" if takes_scene_route(scene) else
                                 "left out: Embree's top level joins the scene's shapes (it holds other geometry, "
                                 "several traced bbh shapes, instances, or a variant other than llvm)")
     if edits.own_bbh:

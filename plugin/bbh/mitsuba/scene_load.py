@@ -166,6 +166,12 @@ def group_traces(shape) -> bool:
     return shape.class_name() == "BBHGroup" and shape.primitive_count() > 0
 
 
+def takes_scene_route(scene) -> bool:
+    """Whether a loaded scene's rays go straight to its one bbh shape's BBH, past Embree (the
+    scene route, plugin/mitsuba_cpp/scene_route.h; the shape's str() says so)."""
+    return any("scene route = taken" in str(s) for s in scene.shapes() if s.class_name() in ("BBHShape", "BBHGroup"))
+
+
 def group_wrappers(mi, nodes, scene: int, wrappers: list, shape_params: dict, grouping: str = "auto") -> int:
     """Adds to the scene node one bbh shape grouping `wrappers` (bbh shape nodes it holds), which
     then report no primitive to Embree (group_member): the group traces their triangles, if
